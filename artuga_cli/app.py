@@ -1,0 +1,111 @@
+"""The `artuga` command line: one typer app, one module per command group.
+
+`main()` wraps the click command so that every failure is one line on stderr
+with a meaningful exit code (2 bad usage, 1 bad data), and the Python traceback
+only appears with ``--debug`` (anywhere on the command line) or ARTUGA_DEBUG=1.
+Heavy libraries (torch, open3d, cv2) are imported inside the commands.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import sys
+import traceback
+
+import click
+import typer
+
+from artuga import __version__
+from artuga.console import err_console, is_debug, set_flags
+from artuga.errors import ArtugaError
+
+# Command modules in pipeline order; each defines ``register(app)``.
+COMMAND_MODULES = [
+    "artuga.commands.synth",
+]
+
+app = typer.Typer(
+    name="artuga",
+    help="Multimodal (visual + thermal + LiDAR) landing-marker toolkit: simulate, calibrate, fuse, "
+    "augment, train ViTAL, evaluate, and land with DQN.\n\n"
+    "Global flags, accepted anywhere on the line: --debug (show tracebacks), --quiet (no progress).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"artuga {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
+    """Multimodal landing-marker toolkit."""
+
+
+for _name in COMMAND_MODULES:
+    importlib.import_module(_name).register(app)
+
+_GLOBAL_FLAGS = {"--debug": "debug", "--quiet": "quiet", "-q": "quiet"}
+
+
+def _split_global_flags(args: list[str]) -> tuple[list[str], dict[str, bool]]:
+    flags = {"debug": False, "quiet": False}
+    rest: list[str] = []
+    for i, arg in enumerate(args):
+        if arg == "--":
+            rest.extend(args[i:])
+            break
+        if arg in _GLOBAL_FLAGS:
+            flags[_GLOBAL_FLAGS[arg]] = True
+        else:
+            rest.append(arg)
+    return rest, flags
+
+
+def _one_line(text: str) -> str:
+    return re.sub(r"\s+", " ", text).strip()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``artuga`` console script; always ends with ``sys.exit``."""
+    args, flags = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
+    set_flags(quiet=flags["quiet"], debug=flags["debug"])
+    command = typer.main.get_command(app)
+    code = 0
+    try:
+        result = command.main(args=args, prog_name="artuga", standalone_mode=False)
+        code = result if isinstance(result, int) else 0
+    except click.exceptions.Exit as exc:
+        code = exc.exit_code
+    except click.UsageError as exc:
+        where = exc.ctx.command_path if exc.ctx is not None else "artuga"
+        err_console.print(f"{where}: error: {_one_line(exc.format_message())}", markup=False, soft_wrap=True)
+        code = 2
+    except click.Abort:
+        err_console.print("artuga: aborted", markup=False)
+        code = 130
+    except KeyboardInterrupt:
+        err_console.print("artuga: interrupted", markup=False)
+        code = 130
+    except ArtugaError as exc:
+        if is_debug():
+            traceback.print_exc()
+        err_console.print(f"artuga: error: {_one_line(str(exc))}", markup=False, soft_wrap=True)
+        code = exc.exit_code
+    except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, not a traceback
+        if is_debug():
+            traceback.print_exc()
+        err_console.print(
+            f"artuga: internal error: {type(exc).__name__}: {_one_line(str(exc))} (rerun with --debug for the "
+            "traceback)", markup=False, soft_wrap=True)
+        code = 1
+    sys.exit(code)

@@ -1,0 +1,72 @@
+"""`artuga synth`: simulate the ArTuga sensor rig (visual, thermal, LiDAR) over a landing pad."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from artuga.console import emit_json, info, progress
+from artuga.errors import UsageError
+
+EXAMPLES = """
+Examples:
+
+  artuga synth --out capture --frames 914 --seed 0
+
+  artuga synth --out capture --frames 200 --workers 2 --resolution 1440x1080
+
+  artuga synth --out capture --frames 12 --preview grid.png
+"""
+
+
+def _parse_size(text: str | None, option: str) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        raise UsageError(f"{option} must look like WxH, e.g. 720x540 (got {text!r})") from exc
+    if w <= 0 or h <= 0:
+        raise UsageError(f"{option} must be positive (got {text!r})")
+    return w, h
+
+
+def synth(
+    out: Path = typer.Option(..., "--out", help="Capture folder to create (SPEC 2.1)."),
+    frames: int = typer.Option(..., "--frames", min=1, help="Number of frames to simulate."),
+    seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same bytes."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Worker processes (output does not depend on it)."),
+    resolution: str = typer.Option("720x540", "--resolution", help="Visual camera size WxH (1440x1080 too)."),
+    negatives: float = typer.Option(0.15, "--negatives", min=0.0, max=1.0,
+                                    help="Fraction of frames with no usable marker in view."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a non-empty output folder."),
+    preview: Path | None = typer.Option(None, "--preview",
+                                        help="Also write a PNG grid of a few frames per modality with boxes."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Simulate a raw capture: visual/thermal PNGs, LiDAR PCDs, calibration.yaml, ground truth."""
+    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+
+    size = _parse_size(resolution, "--resolution")
+    assert size is not None
+    config = SynthConfig(frames=frames, seed=seed, visual_size=size, negatives=negatives)
+
+    def bar(it, total):
+        return progress(it, total, "synth")
+
+    summary = generate_capture(out, config, workers=workers, overwrite=overwrite, progress=bar)
+    if preview is not None:
+        from artuga.datasets.synth.preview import write_preview
+
+        write_preview(out, preview)
+        summary["preview"] = str(preview)
+    if as_json:
+        emit_json(summary)
+    else:
+        info(f"wrote {summary['frames']} frames ({summary['positives']} positive, {summary['negatives']} negative) "
+             f"to {out} in {summary['seconds']:.1f} s")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("synth", help=(synth.__doc__ or "") + "\n\n" + EXAMPLES)(synth)

@@ -1,0 +1,1 @@
+"""Channel-aware augmentation and weather transforms."""

@@ -1,0 +1,1 @@
+"""Capture and dataset formats, and the synthetic sensor rig."""

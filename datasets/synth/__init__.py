@@ -1,0 +1,1 @@
+"""The simulated ArTuga sensor rig behind `artuga synth`."""

@@ -1,0 +1,1 @@
+"""Sensor calibration, LiDAR projection and early fusion."""

@@ -1,0 +1,1 @@
+"""Detection metrics (SPEC section 3) and COCO evaluation."""

@@ -1,0 +1,1 @@
+"""ViTAL detector and DQN lander."""

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Set up artuga on a fresh Debian machine with Python 3.11:
+#   scripts/setup.sh         runtime install into .venv
+#   scripts/setup.sh --dev   plus test tools and reference libraries (pytest, pycocotools, ...)
+# Installs the Debian package libusb-1.0-0 that open3d needs at import time (as root,
+# or through sudo when available; otherwise it says what to run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+extra=""
+[ "${1:-}" = "--dev" ] && extra="[dev]"
+PY="${PYTHON:-python3.11}"
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+
+if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  if [ "$(id -u)" = "0" ]; then
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 libgomp1) >/dev/null
+  elif command -v sudo >/dev/null 2>&1; then
+    sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 libgomp1
+  else
+    echo "setup: open3d needs libusb-1.0-0: run 'apt-get install libusb-1.0-0' as root" >&2
+    exit 1
+  fi
+fi
+
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
+# CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
+.venv/bin/python -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
+.venv/bin/python -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 | grep -v 'is ignored' || true
+.venv/bin/python -c "import artuga, torch, open3d, cv2; print('artuga', artuga.__version__, 'ready', file=__import__('sys').stderr)"
