@@ -1,0 +1,70 @@
+"""ViTAL's losses: sigmoid focal loss on objectness, an IoU-family loss on positive boxes.
+
+``focal`` follows Lin et al. (2017) with alpha 0.25, gamma 2 (torchvision's formula);
+the box loss is ``1 - CIoU`` (default), ``1 - DIoU`` or ``1 - GIoU`` averaged over the
+positive samples of the batch only (0 when the batch has none), as the paper's Table I.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from artuga.model.box_ops import complete_iou_pairs, distance_iou_pairs, generalized_iou_pairs
+from torch import Tensor
+
+BOX_LOSSES = ("ciou", "diou", "giou")
+
+
+def sigmoid_focal_loss(logits: Tensor, targets: Tensor, alpha: float = 0.25, gamma: float = 2.0) -> Tensor:
+    """Mean focal loss of (N,) logits against (N,) {0, 1} targets -> scalar.
+
+    FL = -alpha_t (1 - p_t)^gamma log(p_t), alpha_t = alpha for positives, 1 - alpha for
+    negatives (alpha < 0 disables the weighting).
+    """
+    targets = targets.to(logits.dtype)
+    p = torch.sigmoid(logits)
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
+    p_t = p * targets + (1 - p) * (1 - targets)
+    loss = ce * (1 - p_t) ** gamma
+    if alpha >= 0:
+        loss = (alpha * targets + (1 - alpha) * (1 - targets)) * loss
+    return loss.mean()
+
+
+def box_loss(pred_xyxy: Tensor, target_xyxy: Tensor, kind: str = "ciou") -> Tensor:
+    """Mean ``1 - IoU_kind`` over (P, 4) predicted and target xyxy boxes -> scalar (0 if P = 0)."""
+    if pred_xyxy.shape[0] == 0:
+        return pred_xyxy.sum() * 0.0
+    if kind == "ciou":
+        score = complete_iou_pairs(pred_xyxy, target_xyxy)
+    elif kind == "diou":
+        score = distance_iou_pairs(pred_xyxy, target_xyxy)
+    elif kind == "giou":
+        score = generalized_iou_pairs(pred_xyxy, target_xyxy)
+    else:
+        raise ValueError(f"unknown box loss {kind!r} (choose from {', '.join(BOX_LOSSES)})")
+    return (1 - score).mean()
+
+
+@dataclass
+class LossParts:
+    total: Tensor
+    obj: Tensor
+    box: Tensor
+
+
+def detection_loss(obj_logit: Tensor, box_xyxy: Tensor, target_obj: Tensor, target_box: Tensor,
+                   kind: str = "ciou", w_obj: float = 1.0, w_box: float = 1.0,
+                   alpha: float = 0.25, gamma: float = 2.0) -> LossParts:
+    """ViTAL's loss for a batch.
+
+    obj_logit (N,), box_xyxy (N, 4) normalized predictions; target_obj (N,) {0, 1};
+    target_box (N, 4) normalized xyxy (any finite values on negatives, they are ignored).
+    total = w_obj * focal + w_box * box loss on positives.
+    """
+    obj = sigmoid_focal_loss(obj_logit, target_obj, alpha, gamma)
+    pos = target_obj > 0.5
+    box = box_loss(box_xyxy[pos], target_box[pos], kind)
+    return LossParts(w_obj * obj + w_box * box, obj, box)
