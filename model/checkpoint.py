@@ -1,0 +1,88 @@
+"""ViTAL checkpoints: save atomically, load with ``torch.load(weights_only=True)``.
+
+A checkpoint is a dict of tensors, numbers, strings, lists and dicts only::
+
+    format      "artuga.vital"        version  1
+    config      ViTALConfig.to_dict() (preset, input_size, widths, embed_dim, depth, heads, ...)
+    channels    dataset.yaml channel order the model was trained on, e.g. [visual, thermal, lidar]
+    model       model state dict                   epoch   completed epochs (1-based)
+    optimizer   AdamW state dict                   scheduler  ReduceLROnPlateau state dict
+    scaler      GradScaler state dict (CUDA AMP; {} otherwise)
+    rng         {"torch": ByteTensor, "cuda": [ByteTensor, ...]}
+    best_val_loss, bad_epochs, best_epoch, history (list of results.csv rows), train (options)
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+from artuga.errors import DataError
+from artuga.io import atomic_path
+from artuga.model.vital import ViTAL, ViTALConfig
+
+FORMAT = "artuga.vital"
+VERSION = 1
+
+
+def save_checkpoint(path: str | Path, ckpt: dict[str, Any]) -> None:
+    """torch.save ``ckpt`` to ``path`` atomically (temporary name, then rename)."""
+    ckpt = {"format": FORMAT, "version": VERSION, **ckpt}
+    with atomic_path(path) as tmp:
+        torch.save(ckpt, tmp)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
+                    expect_preset: str | None = None) -> dict[str, Any]:
+    """Load and check a ViTAL checkpoint; one-line DataError naming the file on any problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("checkpoint not found", path)
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"not a loadable checkpoint (weights_only load refused: {first[:160]})",
+                        path) from exc
+    except (RuntimeError, EOFError, OSError, ValueError, AttributeError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"not a PyTorch checkpoint ({first[:160]})", path) from exc
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise DataError("not an artuga ViTAL checkpoint (no format: artuga.vital entry; was it written by "
+                        "`artuga train`?)", path)
+    if int(ckpt.get("version", 0)) > VERSION:
+        raise DataError(f"checkpoint version {ckpt.get('version')} is newer than this artuga ({VERSION})",
+                        path)
+    for key in ("config", "model"):
+        if key not in ckpt:
+            raise DataError(f"checkpoint has no {key!r} entry", path)
+    try:
+        config_of(ckpt)
+    except (ValueError, TypeError) as exc:
+        raise DataError(f"bad model config in checkpoint ({exc})", path) from exc
+    preset = ckpt["config"].get("preset")
+    if expect_preset is not None and preset != expect_preset:
+        raise DataError(f"checkpoint is for preset {preset!r}, not {expect_preset!r}", path)
+    return ckpt
+
+
+def config_of(ckpt: dict[str, Any]) -> ViTALConfig:
+    return ViTALConfig.from_dict(ckpt["config"])
+
+
+def model_from_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
+                          expect_preset: str | None = None) -> tuple[ViTAL, dict[str, Any]]:
+    """(model in eval mode with the checkpoint's weights, checkpoint dict)."""
+    ckpt = load_checkpoint(path, map_location, expect_preset)
+    model = ViTAL(config_of(ckpt))
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()
+        detail = " ".join(s.strip() for s in first[:2])[:200]
+        raise DataError(f"weights do not fit the stored {ckpt['config'].get('preset')!r} config ({detail})",
+                        path) from exc
+    model.eval()
+    return model, ckpt

@@ -1,0 +1,111 @@
+"""A torch Dataset over a fused dataset folder (SPEC 2.3).
+
+Each item is ``(image, objectness, box, index)``: image (3, S, S) float32 in [0, 1] resized
+to the model input size S (cv2 INTER_AREA), channel i = dataset.yaml's channel i (or
+reordered to ``channels`` when given); objectness float 0/1; box (4,) normalized xyxy
+(pixels / (W, H) of the dataset image, so resizing does not change it; zeros for negatives).
+Images are decoded once and kept as uint8 in memory (6890 images at 96x96 take 190 MB).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import torch
+from artuga.datasets.fused import (
+    BOX_COLUMNS,
+    LABELS,
+    DatasetInfo,
+    read_dataset_info,
+    read_labels,
+    resolve_image,
+)
+from artuga.errors import DataError
+from torch.utils.data import Dataset
+
+
+def load_image(path: Path, expect_wh: tuple[int, int] | None) -> np.ndarray:
+    """Read a 3-channel 8-bit PNG -> (H, W, 3) uint8; DataError naming the file otherwise."""
+    if not path.is_file():
+        raise DataError("image not found", path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError("cannot decode image", path)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        shape = "x".join(str(s) for s in img.shape)
+        raise DataError(f"expected a 3-channel 8-bit image, got shape {shape} {img.dtype}", path)
+    if expect_wh is not None and (img.shape[1], img.shape[0]) != tuple(expect_wh):
+        raise DataError(f"image is {img.shape[1]}x{img.shape[0]} but dataset.yaml image_size is "
+                        f"{expect_wh[0]}x{expect_wh[1]} (all images of a dataset must have one size)", path)
+    return img
+
+
+def channel_permutation(have: Sequence[str], want: Sequence[str] | None, where: Path) -> list[int]:
+    """Indices that reorder channels ``have`` into ``want`` (identity when want is None)."""
+    if want is None or list(want) == list(have):
+        return [0, 1, 2]
+    if sorted(want) != sorted(have):
+        raise DataError(f"channels {list(have)} do not match the model's {list(want)}", where)
+    return [list(have).index(c) for c in want]
+
+
+def select_split(df: pd.DataFrame, split: str | Sequence[str] | None) -> pd.DataFrame:
+    if split is None or split == "all":
+        return df.reset_index(drop=True)
+    splits = [split] if isinstance(split, str) else list(split)
+    return df[df["split"].isin(splits)].reset_index(drop=True)
+
+
+class FusedDataset(Dataset):
+    """Images and labels of one or more splits of a fused dataset, resized to ``input_size``."""
+
+    def __init__(self, root: str | Path, split: str | Sequence[str] | None, input_size: int,
+                 channels: Sequence[str] | None = None, labels: pd.DataFrame | None = None,
+                 info: DatasetInfo | None = None) -> None:
+        self.root = Path(root)
+        self.info = info if info is not None else read_dataset_info(self.root)
+        all_labels = labels if labels is not None else read_labels(self.root / LABELS, self.root)
+        self.labels = select_split(all_labels, split)
+        self.input_size = int(input_size)
+        perm = channel_permutation(self.info.channels, channels, self.root / "dataset.yaml")
+        w, h = self.info.image_size
+        n = len(self.labels)
+        s = self.input_size
+        self.images = np.empty((n, 3, s, s), dtype=np.uint8)
+        for i, rel in enumerate(self.labels["image"]):
+            img = load_image(resolve_image(self.root, rel), (w, h))
+            if (w, h) != (s, s):
+                img = cv2.resize(img, (s, s), interpolation=cv2.INTER_AREA if w > s else cv2.INTER_LINEAR)
+            self.images[i] = img.transpose(2, 0, 1)[perm]
+        self.objectness = self.labels["objectness"].to_numpy(dtype=np.float32)
+        boxes = self.labels[BOX_COLUMNS].to_numpy(dtype=np.float64) / np.array([w, h, w, h], dtype=np.float64)
+        self.boxes = np.nan_to_num(boxes, nan=0.0).astype(np.float32)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+        img = torch.from_numpy(self.images[i]).float().div_(255.0)
+        return img, torch.tensor(self.objectness[i]), torch.from_numpy(self.boxes[i]), i
+
+
+def check_training_data(root: str | Path) -> tuple[DatasetInfo, pd.DataFrame]:
+    """Read a dataset for training; DataError on no training positives or no validation split."""
+    root = Path(root)
+    info = read_dataset_info(root)
+    labels_path = root / LABELS
+    labels = read_labels(labels_path, root)
+    train = labels[labels["split"] == "train"]
+    val = labels[labels["split"] == "val"]
+    if len(train) == 0:
+        raise DataError("no images in the train split", labels_path)
+    if int(train["objectness"].sum()) == 0:
+        raise DataError("no positive samples (objectness 1) in the train split: nothing to learn boxes from",
+                        labels_path)
+    if len(val) == 0:
+        raise DataError("no validation split (no row has split 'val'; run `artuga split` first)", labels_path)
+    return info, labels

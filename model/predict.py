@@ -1,0 +1,84 @@
+"""Inference over a fused dataset: predictions.csv (SPEC 2.4), one row per image.
+
+``predict_dataset`` runs a checkpoint (PyTorch) or an exported ONNX model (onnxruntime)
+over the images of a split, optionally zeroing modalities (``disable``, channel names of
+dataset.yaml) before inference, and returns a DataFrame ``image,score,xmin,ymin,xmax,ymax``
+in pixels of the dataset images. ``artuga eval --model`` can call it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from artuga.datasets.fused import LABELS, read_dataset_info, read_labels
+from artuga.errors import DataError, UsageError
+from artuga.io import atomic_path
+from artuga.model.data import FusedDataset
+from artuga.model.train import pick_device, predict_arrays, predictions_frame
+
+PREDICTION_COLUMNS = ["image", "score", "xmin", "ymin", "xmax", "ymax"]
+
+
+def _disable_indices(channels: Sequence[str], disable: Sequence[str]) -> list[int]:
+    out = []
+    for name in disable:
+        if name not in channels:
+            raise UsageError(f"--disable {name!r}: the model's channels are {', '.join(channels)}")
+        out.append(list(channels).index(name))
+    return out
+
+
+def predict_dataset(model: str | Path | None, data: str | Path, split: str | None = None,
+                    disable: Sequence[str] = (), device: str = "auto", onnx: str | Path | None = None,
+                    batch: int = 64) -> pd.DataFrame:
+    """Predictions for every image of ``split`` (None or 'all': every image) of a fused dataset."""
+    data = Path(data)
+    info = read_dataset_info(data)
+    labels = read_labels(data / LABELS, data)
+    if onnx is not None:
+        from artuga.model.export import onnx_metadata, onnx_session
+
+        session = onnx_session(onnx)
+        meta = onnx_metadata(session)
+        shape = session.get_inputs()[0].shape
+        size = int(meta.get("config", {}).get("input_size", shape[-1]))
+        channels = list(meta.get("channels", info.channels))
+    else:
+        if model is None:
+            raise UsageError("give --model CKPT (or --onnx FILE)")
+        from artuga.model.checkpoint import model_from_checkpoint
+
+        net, ckpt = model_from_checkpoint(model)
+        size = net.config.input_size
+        channels = list(ckpt.get("channels", info.channels))
+    ds = FusedDataset(data, split, size, channels, labels=labels, info=info)
+    if len(ds) == 0:
+        raise DataError(f"no images in split {split!r}", data / LABELS)
+    for idx in _disable_indices(channels, disable):
+        ds.images[:, idx] = 0
+    w, h = info.image_size
+    if onnx is not None:
+        objs, boxes = [], []
+        for start in range(0, len(ds), batch):
+            x = ds.images[start:start + batch].astype(np.float32) / 255.0
+            score, box = session.run(None, {"images": x})
+            objs.append(score)
+            boxes.append(box)
+        score = np.concatenate(objs).astype(np.float64)
+        # the ONNX graph outputs probabilities; turn them back into logits for the shared decoder
+        logit = torch.logit(torch.from_numpy(score).clamp(1e-12, 1 - 1e-12))
+        return predictions_frame(ds.labels["image"], logit, torch.from_numpy(np.concatenate(boxes)), w, h)
+    dev = pick_device(device)
+    net.to(dev)
+    obj, box = predict_arrays(net, ds, dev, batch=batch)
+    return predictions_frame(ds.labels["image"], obj, box, w, h)
+
+
+def write_predictions(path: str | Path, df: pd.DataFrame) -> None:
+    """predictions.csv atomically (6 decimals)."""
+    with atomic_path(path) as tmp:
+        df[PREDICTION_COLUMNS].to_csv(tmp, index=False, float_format="%.6f")
