@@ -23,6 +23,7 @@ from artuga.errors import ArtugaError
 # Command modules in pipeline order; each defines ``register(app)``.
 COMMAND_MODULES = [
     "artuga.commands.synth",
+    "artuga.commands.augment",
 ]
 
 app = typer.Typer(

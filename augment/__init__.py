@@ -1,1 +1,27 @@
-"""Channel-aware augmentation and weather transforms."""
+"""Channel-aware augmentation and weather transforms for stacked (visual, thermal, LiDAR) images.
+
+Every op is a pure function ``op(image, boxes, rng, **params) -> (image, boxes, description)``
+on a uint8 ``(H, W, 3)`` image whose channel i is modality i (dataset.yaml ``channels``) and
+float xyxy boxes ``(N, 4)`` in continuous pixel coordinates.
+"""
+
+from artuga.augment.channels import CHANNELS
+from artuga.augment.compose import OPS, AugmentConfig, Pipeline, Step, apply_op, build_pipeline
+from artuga.augment.conditions import (
+    CONDITIONS,
+    WEATHER_CONDITIONS,
+    apply_condition,
+    condition_label,
+    condition_pipeline,
+)
+from artuga.augment.dropout import drop_modalities, random_drop
+from artuga.augment.fog import fog, smooth_noise
+from artuga.augment.geometric import flip_boxes, hflip, vflip
+from artuga.augment.noise import salt_pepper
+from artuga.augment.photometric import brightness
+
+__all__ = [
+    "CHANNELS", "CONDITIONS", "OPS", "WEATHER_CONDITIONS", "AugmentConfig", "Pipeline", "Step",
+    "apply_condition", "apply_op", "brightness", "build_pipeline", "condition_label", "condition_pipeline",
+    "drop_modalities", "flip_boxes", "fog", "hflip", "random_drop", "salt_pepper", "smooth_noise", "vflip",
+]

@@ -1,0 +1,118 @@
+"""`artuga augment`: flips, salt-and-pepper, brightness, stochastic fog and modality dropout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from artuga.console import emit_json, info, progress
+from artuga.errors import UsageError
+
+EXAMPLES = """
+Without --data and --out it reads ./dataset and writes ./dataset_aug (--data with "_aug" \
+appended).
+
+Defaults are the paper's: hflip 0.5, vflip 0.5, salt-and-pepper 0.002, and enough copies \
+of each training image that the dataset grows 6890/914 = 7.54x; brightness, fog and dropout \
+only when asked for. Val and test images are copied unchanged.
+
+Examples:
+
+  artuga augment --data dataset --out dataset_aug --seed 0
+
+  artuga augment --fog 50-90
+
+  artuga augment --data dataset --out aug --copies 4 --brightness=-50-50 --fog 10-90 --workers 2
+
+  artuga augment --data dataset --out aug --drop lidar,thermal --drop-p 0.2 --preview grid.png
+"""
+
+
+def augment(
+    data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder to read (SPEC 2.3)."),
+    out: Path | None = typer.Option(None, "--out", help="Folder to create (default: DATA_aug)."),
+    copies: str | None = typer.Option(None, "--copies", metavar="K",
+                                      help="Augmented copies per training image (default: grow 7.54x)."),
+    hflip: str = typer.Option("0.5", "--hflip", metavar="P", help="Probability of a left-right flip."),
+    vflip: str = typer.Option("0.5", "--vflip", metavar="P", help="Probability of a top-bottom flip."),
+    salt_pepper: str = typer.Option("0.002", "--salt-pepper", metavar="P",
+                                    help="Fraction of pixels set to 0/255, per channel (0 = off)."),
+    brightness: str | None = typer.Option(None, "--brightness", metavar="A-B",
+                                          help="Visual-channel brightness change in signed percent, drawn "
+                                          "uniformly in A-B (e.g. -90--10, 10-90, -50-50); multiplicative."),
+    fog: str | None = typer.Option(None, "--fog", metavar="A-B",
+                                   help="Fog intensity in percent, drawn uniformly in A-B (e.g. 50-90)."),
+    drop: str | None = typer.Option(None, "--drop", metavar="MODALITIES",
+                                    help="Modalities that may be zeroed (comma list: visual,thermal,lidar)."),
+    drop_p: str = typer.Option("0.2", "--drop-p", metavar="P",
+                                 help="Probability of dropping each --drop modality in a copy."),
+    lidar_encoding: str = typer.Option("auto", "--lidar-encoding",
+                                       help="What the LiDAR channel renders (for fog): intensity, range, "
+                                       "depth, or auto (dataset.yaml, else intensity)."),
+    seed: str = typer.Option("0", "--seed", metavar="S",
+                             help="Random seed: same seed, same bytes (for any --workers)."),
+    workers: str = typer.Option("1", "--workers", metavar="W",
+                                help="Worker processes (output does not depend on it)."),
+    preview: Path | None = typer.Option(None, "--preview",
+                                        help="Also write a PNG grid: one image under each op and strength."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a non-empty output folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Augment a fused dataset: originals plus augmented copies of each training image."""
+    from artuga.augment.compose import AugmentConfig
+    from artuga.augment.fog import LIDAR_ENCODINGS
+    from artuga.augment.ranges import parse_int, parse_modalities, parse_percent_range, parse_probability
+
+    p_h, p_v = parse_probability(hflip, "--hflip"), parse_probability(vflip, "--vflip")
+    p_sp, p_drop = parse_probability(salt_pepper, "--salt-pepper"), parse_probability(drop_p, "--drop-p")
+    n_copies = None if copies is None else parse_int(copies, "--copies", 0)
+    n_workers, seed_ = parse_int(workers, "--workers", 1), parse_int(seed, "--seed", 0)
+    bright_range = None if brightness is None else parse_percent_range(brightness, "--brightness", -100, 1000)
+    fog_range = None if fog is None else parse_percent_range(fog, "--fog", 0, 100)
+    drops = parse_modalities(drop, ("visual", "thermal", "lidar"), "--drop")
+    if lidar_encoding not in (*LIDAR_ENCODINGS, "auto"):
+        raise UsageError(f"--lidar-encoding must be one of {', '.join(LIDAR_ENCODINGS)}, auto "
+                         f"(got {lidar_encoding!r})")
+    if out is None:
+        out = data.with_name(data.name + "_aug") if data.name else Path("dataset_aug")
+    config = AugmentConfig(hflip=p_h, vflip=p_v, salt_pepper=p_sp, brightness=bright_range,
+                           fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding)
+
+    from artuga.augment.dataset import augment_dataset
+
+    def bar(it, total):
+        return progress(it, total, "augment")
+
+    summary = augment_dataset(data, out, config, copies=n_copies, seed=seed_, workers=n_workers,
+                              overwrite=overwrite, progress=bar)
+    if preview is not None:
+        summary["preview"] = str(_write_preview(data, preview, config, summary["lidar_encoding"], seed_))
+    if as_json:
+        emit_json(summary)
+    else:
+        c = summary["counts"]
+        info(f"wrote {summary['images']} images ({summary['originals']} originals + "
+             f"{summary['copies']} copies; train {c['train']}, val {c['val']}, test {c['test']}) "
+             f"to {out} in {summary['seconds']:.1f} s")
+
+
+def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> Path:
+    import dataclasses
+
+    import numpy as np
+    from artuga.augment.dataset import read_image
+    from artuga.augment.preview import write_preview
+    from artuga.datasets.fused import BOX_COLUMNS, LABELS, read_dataset_info, read_labels, resolve_image
+
+    info_ = read_dataset_info(data)
+    df = read_labels(data / LABELS, data)
+    pos = df[(df["objectness"] == 1) & (df["split"] == "train")]
+    row = (pos if len(pos) else df).iloc[0]
+    _, image = read_image(resolve_image(data, row["image"]))
+    boxes = np.array([row[BOX_COLUMNS].to_numpy(dtype=float)])
+    config = dataclasses.replace(config, lidar_encoding=encoding)
+    return write_preview(path, image, boxes, config, info_.channels, seed)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("augment", help=(augment.__doc__ or "") + "\n\n" + EXAMPLES)(augment)

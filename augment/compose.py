@@ -1,0 +1,128 @@
+"""A configured pipeline of transforms applied with probabilities.
+
+Order (fixed, by what each op models): geometry first (hflip, vflip), then
+the scene and the atmosphere (brightness, fog), then the sensors (salt-and-
+pepper dead/saturated pixels), then sensor failure (modality dropout, which
+leaves a dead channel at exactly zero, with no noise on it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from artuga.augment.channels import CHANNELS
+from artuga.augment.dropout import drop_modalities, random_drop
+from artuga.augment.fog import fog
+from artuga.augment.geometric import hflip, vflip
+from artuga.augment.noise import salt_pepper
+from artuga.augment.photometric import brightness
+
+OpResult = tuple[np.ndarray, np.ndarray, str]
+OpFn = Callable[..., OpResult]
+
+# name -> (function, whether it takes the channel order)
+OPS: dict[str, tuple[OpFn, bool]] = {
+    "hflip": (hflip, False),
+    "vflip": (vflip, False),
+    "salt_pepper": (salt_pepper, False),
+    "brightness": (brightness, True),
+    "fog": (fog, True),
+    "drop_modalities": (drop_modalities, True),
+}
+
+
+@dataclass(frozen=True)
+class Step:
+    """One op of a pipeline: applied with probability ``p``.
+
+    ``params`` are passed as they are; ``ranges`` maps a parameter to a
+    ``(low, high)`` interval it is drawn from uniformly for each image.
+    """
+
+    name: str
+    p: float = 1.0
+    params: dict[str, Any] = field(default_factory=dict)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """Apply ``steps`` in order; ``channels`` is dataset.yaml's channel order."""
+
+    steps: tuple[Step, ...] = ()
+    channels: tuple[str, ...] = CHANNELS
+
+    def __call__(self, image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator
+                 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """image ``(H, W, 3)`` uint8, boxes ``(N, 4)`` -> new image, boxes, names of the ops applied."""
+        out = image
+        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        applied: list[str] = []
+        for step in self.steps:
+            if step.name == "drop":
+                out, b, desc = random_drop(out, b, rng, step.params["drop"], step.p, self.channels)
+                if desc is not None:
+                    applied.append(desc)
+                continue
+            if step.p <= 0.0 or (step.p < 1.0 and rng.random() >= step.p):
+                continue
+            kwargs = dict(step.params)
+            for key, (lo, hi) in step.ranges.items():
+                kwargs[key] = float(lo) if lo == hi else float(rng.uniform(lo, hi))
+            out, b, desc = apply_op(step.name, out, b, rng, channels=self.channels, **kwargs)
+            applied.append(desc)
+        if out is image:
+            out = image.copy()
+        return out, b, applied
+
+
+def apply_op(name: str, image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator,
+             channels: Sequence[str] = CHANNELS, **kwargs: Any) -> OpResult:
+    """Run the op called ``name`` (see OPS) on one image."""
+    fn, takes_channels = OPS[name]
+    if takes_channels:
+        kwargs["channels"] = channels
+    return fn(image, boxes, rng, **kwargs)
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """What `artuga augment` applies to each copy (CLI defaults are the paper's)."""
+
+    hflip: float = 0.5
+    vflip: float = 0.5
+    salt_pepper: float = 0.002
+    brightness: tuple[float, float] | None = None  # signed percent
+    fog: tuple[float, float] | None = None  # percent
+    drop: tuple[str, ...] = ()
+    drop_p: float = 0.0
+    lidar_encoding: str = "intensity"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
+                "brightness": None if self.brightness is None else list(self.brightness),
+                "fog": None if self.fog is None else list(self.fog),
+                "drop": list(self.drop), "drop_p": self.drop_p, "lidar_encoding": self.lidar_encoding}
+
+
+def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) -> Pipeline:
+    """The pipeline of ``config`` in the fixed op order (see the module docstring)."""
+    steps: list[Step] = []
+    if config.hflip > 0:
+        steps.append(Step("hflip", config.hflip))
+    if config.vflip > 0:
+        steps.append(Step("vflip", config.vflip))
+    if config.brightness is not None:
+        steps.append(Step("brightness", 1.0, ranges={"percent": config.brightness}))
+    if config.fog is not None:
+        steps.append(Step("fog", 1.0, params={"lidar_encoding": config.lidar_encoding},
+                          ranges={"percent": config.fog}))
+    if config.salt_pepper > 0:
+        steps.append(Step("salt_pepper", 1.0, params={"amount": config.salt_pepper}))
+    if config.drop and config.drop_p > 0:
+        steps.append(Step("drop", config.drop_p, params={"drop": tuple(config.drop)}))
+    return Pipeline(tuple(steps), tuple(channels))
+
