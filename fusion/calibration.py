@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 import yaml
-
 from artuga.errors import DataError
 from artuga.io import write_text_atomic
 
