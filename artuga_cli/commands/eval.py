@@ -1,0 +1,284 @@
+"""`artuga eval`: detection metrics (SPEC section 3) and COCO bbox evaluation.
+
+Extension points for the model-driven modes (``--model``, ``--disable``,
+``--ablation``, ``--weather``): build a predictions DataFrame (SPEC 2.4 columns)
+for each condition, then
+
+- ``metrics_row(labels, predictions, settings, condition=...)`` -> one row dict
+  (the SPEC keys and more, ``condition`` first);
+- ``show_rows(rows, title)`` prints the paper-layout rich table on stderr;
+- ``artuga.metrics.tables.write_tables(rows, stem)`` writes CSV, Markdown, JSON;
+- ``emit_json({"rows": json_safe(rows)})`` for ``--json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import typer
+from artuga.console import emit_json, err_console
+from artuga.errors import DataError, UsageError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+EXAMPLES = """
+Examples:
+
+  artuga eval --labels dataset/labels.csv --predictions predictions.csv
+
+  artuga eval --labels dataset/labels.csv --predictions predictions.csv --split test --conf 0.4 --json
+
+  artuga eval --labels dataset/labels.csv --predictions predictions.csv --altitude capture/frames.csv
+
+  artuga eval --coco-gt instances_val2014.json --coco-dt results.json --json
+
+""" + (
+    "With --labels/--predictions, --json prints n_images, n_positive, tpr, tnr, recall, precision, f1, "
+    "ap50, ap50_95, acc_obj, acc_box, acc, tp, fp, fn (and \"altitude\": [...] with --altitude).\n\n"
+    "With --coco-gt/--coco-dt it prints the 12 COCOeval bbox stats AP, AP50, AP75, APs, APm, APl, "
+    "AR1, AR10, AR100, ARs, ARm, ARl. See docs/metrics.md for the exact definitions.\n")
+
+COCO_DESCRIPTIONS = [
+    ("AP", "AP   IoU 0.50:0.95  area all     maxDets 100"),
+    ("AP50", "AP   IoU 0.50       area all     maxDets 100"),
+    ("AP75", "AP   IoU 0.75       area all     maxDets 100"),
+    ("APs", "AP   IoU 0.50:0.95  area small   maxDets 100"),
+    ("APm", "AP   IoU 0.50:0.95  area medium  maxDets 100"),
+    ("APl", "AP   IoU 0.50:0.95  area large   maxDets 100"),
+    ("AR1", "AR   IoU 0.50:0.95  area all     maxDets 1"),
+    ("AR10", "AR   IoU 0.50:0.95  area all     maxDets 10"),
+    ("AR100", "AR   IoU 0.50:0.95  area all     maxDets 100"),
+    ("ARs", "AR   IoU 0.50:0.95  area small   maxDets 100"),
+    ("ARm", "AR   IoU 0.50:0.95  area medium  maxDets 100"),
+    ("ARl", "AR   IoU 0.50:0.95  area large   maxDets 100"),
+]
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Thresholds and weights shared by every evaluation of one command."""
+
+    conf: float = 0.5
+    iou: float = 0.5
+    alpha: float = 0.5
+    w: float = 0.5
+
+
+def metrics_row(labels: pd.DataFrame, predictions: pd.DataFrame, settings: EvalSettings,
+                condition: str | None = None) -> dict[str, Any]:
+    """Evaluate one condition: ``{"condition": ..., <evaluate() keys>}`` (condition omitted when None)."""
+    from artuga.metrics import evaluate
+
+    result = evaluate(labels, predictions, conf=settings.conf, iou=settings.iou, alpha=settings.alpha,
+                      w=settings.w)
+    return result if condition is None else {"condition": condition, **result}
+
+
+def _wide_console() -> Any:
+    """stderr console at least 110 columns wide (rich would crop the table to 80 in a pipe)."""
+    from rich.console import Console
+
+    if err_console.width >= 110:
+        return err_console
+    return Console(stderr=True, highlight=False, width=110, force_terminal=err_console.is_terminal)
+
+
+#: Columns of the terminal table (the paper's, then a few more); files get every key.
+TABLE_COLUMNS = [("tpr", "TPR"), ("tnr", "TNR"), ("recall", "Recall"), ("precision", "Prec."),
+                 ("f1", "F1"), ("ap50", "AP50"), ("ap50_95", "AP50:95"), ("acc", "acc")]
+
+
+def show_rows(rows: list[dict[str, Any]], title: str, first_header: str = "Condition") -> None:
+    """Print rows as a rich table on stderr: condition, images (positives), paper metrics."""
+    from artuga.metrics.tables import format_value
+    from rich import box
+    from rich.table import Table
+
+    table = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False)
+    table.add_column(first_header, style="bold", no_wrap=True)
+    table.add_column("Images (pos.)", justify="right", no_wrap=True)
+    cols = [c for c in TABLE_COLUMNS if any(c[0] in r for r in rows)]
+    for _, header in cols:
+        table.add_column(header, justify="right", no_wrap=True)
+    for r in rows:
+        images = f"{r.get('n_images', '-')} ({r.get('n_positive', '-')})"
+        table.add_row(str(r.get("condition", "")), images, *[format_value(r.get(k)) for k, _ in cols])
+    _wide_console().print(table)
+    if rows and "tp" in rows[0]:
+        r = rows[0]
+        err_console.print(f"{r.get('condition', 'All')}: TP {r['tp']}, FP {r['fp']}, FN {r['fn']}, "
+                          f"acc_obj {format_value(r.get('acc_obj'))}, "
+                          f"acc_box {format_value(r.get('acc_box'))}", highlight=False, soft_wrap=True)
+
+
+def _parse_bands(text: str | None, altitudes: Any) -> list[float]:
+    import numpy as np
+
+    if text:
+        try:
+            edges = [float(v) for v in text.split(",")]
+        except ValueError as exc:
+            raise UsageError(f"--bands must be comma-separated numbers, e.g. 0,2,4,8 (got {text!r})") from exc
+        if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:], strict=False)):
+            raise UsageError(f"--bands needs at least two increasing edges (got {text!r})")
+        return edges
+    finite = np.asarray(altitudes, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if len(finite) == 0:
+        return [0.0, 1.0]
+    edges = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 1.0]), 2))
+    if len(edges) == 1:
+        edges = np.array([edges[0], edges[0] + 0.01])
+    return [float(e) for e in edges]
+
+
+def altitude_rows(labels: pd.DataFrame, predictions: pd.DataFrame, frames_csv: Path, bands: str | None,
+                  settings: EvalSettings) -> list[dict[str, Any]]:
+    """One metrics row per altitude band (``[lo, hi)``, last band closed).
+
+    An image's frame is the stem of its ``source`` (augmented copies) or of
+    ``image``; its altitude is ``altitude_m`` of that frame in frames.csv.
+    """
+    import numpy as np
+    import pandas as pd
+
+    try:
+        frames = pd.read_csv(frames_csv, dtype={"frame": str})
+    except FileNotFoundError as exc:
+        raise DataError("file not found", frames_csv) from exc
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot read frames CSV ({str(exc).splitlines()[0] if str(exc) else 'empty'})",
+                        frames_csv) from exc
+    for col in ("frame", "altitude_m"):
+        if col not in frames.columns:
+            raise DataError(f"missing column {col!r} (need frame,timestamp,altitude_m)", frames_csv)
+    alt = pd.to_numeric(frames["altitude_m"], errors="coerce")
+    by_frame = dict(zip(frames["frame"].astype(str), alt, strict=True))
+    src = labels["source"] if "source" in labels.columns else labels["image"]
+    src = src.where(src.notna() & (src.astype(str) != ""), labels["image"]).astype(str)
+    stems = [Path(s.replace("\\", "/")).stem for s in src]
+    missing = [s for s in stems if s not in by_frame]
+    if missing:
+        raise DataError(f"frame {missing[0]!r} (from labels) is not in frames.csv; "
+                        f"{len(missing)} image(s) without altitude", frames_csv)
+    image_alt = np.array([by_frame[s] for s in stems], dtype=float)
+    edges = _parse_bands(bands, image_alt)
+    rows = []
+    for i, (lo, hi) in enumerate(zip(edges, edges[1:], strict=False)):
+        last = i == len(edges) - 2
+        inside = (image_alt >= lo) & ((image_alt <= hi) if last else (image_alt < hi))
+        if not inside.any():
+            continue
+        sub = labels[inside]
+        keep = predictions["image"].isin(set(sub["image"]))
+        rows.append(metrics_row(sub, predictions[keep], settings,
+                                condition=f"{lo:g}-{hi:g} m"))
+    return rows
+
+
+def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings, split: str | None,
+                altitude: Path | None, bands: str | None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The ``--labels/--predictions`` mode: (overall row, per-altitude rows)."""
+    from artuga.datasets.fused import read_labels
+    from artuga.datasets.predictions import read_predictions
+
+    labels = read_labels(labels_csv)
+    if len(labels) == 0:
+        raise DataError("has no rows (nothing to evaluate)", labels_csv)
+    predictions = read_predictions(predictions_csv, known_images=labels["image"])
+    if split is not None:
+        labels = labels[labels["split"] == split]
+        if len(labels) == 0:
+            raise DataError(f"no image has split {split!r}", labels_csv)
+        predictions = predictions[predictions["image"].isin(set(labels["image"]))]
+    overall = metrics_row(labels, predictions, settings)
+    rows = altitude_rows(labels, predictions, altitude, bands, settings) if altitude is not None else []
+    return overall, rows
+
+
+def eval_(
+    labels: Path | None = typer.Option(None, "--labels", help="labels.csv of a fused dataset (SPEC 2.3)."),
+    predictions: Path | None = typer.Option(
+        None, "--predictions", help="predictions.csv: image,score,xmin,ymin,xmax,ymax (SPEC 2.4)."),
+    coco_gt: Path | None = typer.Option(None, "--coco-gt", help="COCO ground-truth JSON (instances_*.json)."),
+    coco_dt: Path | None = typer.Option(None, "--coco-dt",
+                                        help="COCO bbox results JSON (a list of detections)."),
+    conf: float = typer.Option(0.5, "--conf", min=0.0, max=1.0,
+                               help="Confidence threshold tau for TPR/TNR and TP/FP/FN (AP: every score)."),
+    iou: float = typer.Option(0.5, "--iou", min=0.0, max=1.0, help="IoU for a true positive (TP/FP/FN)."),
+    alpha: float = typer.Option(0.5, "--alpha", min=0.0, max=1.0,
+                                help="acc_obj = alpha*TPR + (1-alpha)*TNR (paper, Training)."),
+    acc_weight: float = typer.Option(0.5, "--acc-weight", min=0.0, max=1.0,
+                                     help="acc = w*acc_box + (1-w)*acc_obj (paper's w_acc)."),
+    split: str | None = typer.Option(None, "--split", help="Only images of this split (train, val, test)."),
+    altitude: Path | None = typer.Option(None, "--altitude", metavar="FRAMES_CSV",
+                                         help="frames.csv with altitude_m: also break the metrics down by "
+                                         "altitude band."),
+    bands: str | None = typer.Option(None, "--bands", metavar="EDGES",
+                                     help="Altitude band edges e.g. 0,2,4,8 (default: quartiles)."),
+    out: Path | None = typer.Option(None, "--out", metavar="STEM",
+                                    help="Also write STEM.csv, STEM.md and STEM.json with the table rows."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object with the metrics on stdout."),
+) -> None:
+    """Evaluate detections: TPR, TNR, recall, precision, F1, AP50, AP50:95 (SPEC 3), or COCO's 12 stats."""
+    from artuga.metrics.tables import json_safe, write_tables
+
+    csv_mode = labels is not None or predictions is not None
+    coco_mode = coco_gt is not None or coco_dt is not None
+    if csv_mode == coco_mode:
+        raise UsageError("give either --labels and --predictions, or --coco-gt and --coco-dt")
+    if csv_mode and (labels is None or predictions is None):
+        raise UsageError("--labels and --predictions go together")
+    if coco_mode and (coco_gt is None or coco_dt is None):
+        raise UsageError("--coco-gt and --coco-dt go together")
+    if split is not None and split not in ("train", "val", "test"):
+        raise UsageError(f"--split must be train, val or test (got {split!r})")
+    if coco_mode and (split is not None or altitude is not None):
+        raise UsageError("--split and --altitude apply to --labels/--predictions only")
+    if bands is not None and altitude is None:
+        raise UsageError("--bands needs --altitude")
+
+    if coco_mode:
+        from artuga.metrics.coco import evaluate_coco_files
+
+        assert coco_gt is not None and coco_dt is not None
+        stats = evaluate_coco_files(coco_gt, coco_dt)
+        if out is not None:
+            write_tables([{"condition": "COCO bbox", **stats}], out)
+        if as_json:
+            emit_json(stats)
+        else:
+            from rich.table import Table
+
+            table = Table(title=f"COCO bbox evaluation: {coco_dt.name} vs {coco_gt.name}",
+                          title_justify="left")
+            table.add_column("Stat", style="bold")
+            table.add_column("Metric")
+            table.add_column("Value", justify="right")
+            for key, desc in COCO_DESCRIPTIONS:
+                table.add_row(key, desc, f"{stats[key]:.4f}")
+            _wide_console().print(table)
+        return
+
+    assert labels is not None and predictions is not None
+    settings = EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight)
+    overall, band_rows = eval_labels(labels, predictions, settings, split, altitude, bands)
+    rows = [{"condition": "All", **overall}, *band_rows]
+    if out is not None:
+        write_tables(rows, out)
+    if as_json:
+        payload = dict(overall)
+        if altitude is not None:
+            payload["altitude"] = band_rows
+        emit_json(json_safe(payload))
+    else:
+        title = f"{predictions.name} vs {labels.name}" + (f" ({split})" if split else "") + \
+            f"  conf {conf:g}, IoU {iou:g}"
+        show_rows(rows, title)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("eval", help=(eval_.__doc__ or "") + "\n\n" + EXAMPLES)(eval_)
