@@ -23,6 +23,8 @@ from artuga.errors import ArtugaError
 # Command modules in pipeline order; each defines ``register(app)``.
 COMMAND_MODULES = [
     "artuga.commands.synth",
+    "artuga.commands.calibrate",
+    "artuga.commands.project",
     "artuga.commands.augment",
     "artuga.commands.eval",
 ]

@@ -329,3 +329,29 @@ def overlay(image: np.ndarray, proj: Projection, max_range: float | None = None,
     if alpha >= 1.0:
         return drawn
     return cv2.addWeighted(drawn, alpha, base, 1.0 - alpha, 0.0)
+
+
+def lidar_to_camera(calib, camera: str = "visual") -> tuple:
+    """(CameraModel, T (4, 4) camera <- LiDAR) of a Calibration's visual or thermal camera.
+
+    thermal: T_thermal_lidar = inv(T_visual_thermal) . T_visual_lidar.
+    """
+    if camera == "visual":
+        return calib.visual, np.asarray(calib.T_visual_lidar, dtype=np.float64)
+    if camera == "thermal":
+        if calib.thermal is None or calib.T_visual_thermal is None:
+            raise ValueError("the calibration describes no thermal camera")
+        T = np.linalg.inv(np.asarray(calib.T_visual_thermal, dtype=np.float64)) @ calib.T_visual_lidar
+        return calib.thermal, T
+    raise ValueError(f"camera must be visual or thermal, got {camera!r}")
+
+
+def points_csv(proj: Projection, source_index: np.ndarray | None = None) -> str:
+    """points.csv text: point_index,u,v,depth of every kept point (index = row in the cloud file)."""
+    idx = proj.index if source_index is None else np.asarray(source_index)[proj.index]
+    lines = ["point_index,u,v,depth"]
+    if len(proj):
+        body = np.column_stack([idx.astype(np.float64), proj.uv, proj.depth])
+        rows = [f"{int(i)},{u:.6f},{v:.6f},{d:.6f}" for i, u, v, d in body.tolist()]
+        lines.extend(rows)
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,121 @@
+"""`artuga project`: LiDAR points projected into a camera, rendered as a grey image."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from artuga.console import emit_json, info, warn
+from artuga.errors import DataError, UsageError
+
+EXAMPLES = """
+Examples:
+
+  artuga project --calibration calibration.yaml --cloud lidar/000000.pcd --image visual/000000.png \\
+      --out lidar.png --points points.csv --overlay overlay.png
+
+  artuga project --calibration kitti.yaml --cloud velodyne/000000.bin --image-size 1242x375 \\
+      --render depth --bits 16 --max-range 80 --densify 2 --out depth.png
+"""
+
+
+def project(
+    calibration: Path = typer.Option(..., "--calibration", help="calibration.yaml (SPEC 2.2)."),
+    cloud: Path = typer.Option(..., "--cloud", help="Point cloud: .pcd, .ply or KITTI .bin (LiDAR frame)."),
+    image: Path | None = typer.Option(None, "--image",
+                                      help="Camera image: gives the size (and the overlay)."),
+    image_size: str | None = typer.Option(None, "--image-size", help="Output size WxH (instead of --image)."),
+    out: Path = typer.Option(..., "--out", help="Rendered LiDAR image (PNG)."),
+    points: Path | None = typer.Option(None, "--points",
+                                       help="Also write point_index,u,v,depth of every point kept (CSV)."),
+    render_mode: str = typer.Option("intensity", "--render", help="Pixel value: intensity, range or depth."),
+    bits: int = typer.Option(8, "--bits", help="8 or 16-bit PNG."),
+    max_range: float = typer.Option(80.0, "--max-range",
+                                    help="Metres mapped to the largest code (range/depth)."),
+    intensity_max: float | None = typer.Option(
+        None, "--intensity-max",
+        help="Intensity mapped to the largest code (default: 1, 255 or 65535 by data)."),
+    densify: int = typer.Option(0, "--densify", min=0, max=10,
+                                help="Fill empty pixels from the nearest return within N pixels (0: off)."),
+    camera: str = typer.Option("visual", "--camera", help="Camera to project into: visual or thermal."),
+    overlay: Path | None = typer.Option(None, "--overlay", help="Also write the points drawn on the image."),
+    overlay_scale: float = typer.Option(1.0, "--overlay-scale", min=0.05, max=1.0,
+                                        help="Scale the overlay image (e.g. 0.5 for a small figure)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Project a LiDAR cloud into the visual (or thermal) camera and render it as an image."""
+    import cv2
+    import numpy as np
+    from artuga.commands.calibrate import parse_size
+    from artuga.fusion import projection as pj
+    from artuga.fusion.calibration import load_calibration
+    from artuga.fusion.clouds import read_cloud
+    from artuga.io import atomic_path, write_text_atomic
+
+    if render_mode not in pj.RENDER_MODES:
+        raise UsageError(f"--render must be one of {', '.join(pj.RENDER_MODES)} (got {render_mode!r})")
+    if bits not in (8, 16):
+        raise UsageError("--bits must be 8 or 16")
+    if image is not None and image_size is not None:
+        raise UsageError("give --image or --image-size, not both")
+    if max_range <= 0 or (intensity_max is not None and intensity_max <= 0):
+        raise UsageError("--max-range and --intensity-max must be positive")
+    if camera not in ("visual", "thermal"):
+        raise UsageError("--camera must be visual or thermal")
+    for target in (out, points, overlay):
+        if target is not None and image is not None and target.resolve() == image.resolve():
+            raise UsageError(f"{target} would overwrite the input image")
+    calib = load_calibration(calibration)
+    try:
+        cam, T = pj.lidar_to_camera(calib, camera)
+    except ValueError as exc:
+        raise DataError(str(exc), calibration) from exc
+    size = parse_size(image_size)
+    picture = None
+    if image is not None:
+        picture = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+        if picture is None:
+            raise DataError("image not found or unreadable", image)
+        size = (picture.shape[1], picture.shape[0])
+    if size is None:
+        size = (cam.width, cam.height)
+    if size != (cam.width, cam.height):
+        warn(f"{image or 'output'} is {size[0]}x{size[1]} but {calibration} says {cam.width}x{cam.height}; "
+             "projecting with K unchanged onto the requested size")
+    pc = read_cloud(cloud)
+    if pc.dropped:
+        warn(f"{cloud}: dropped {pc.dropped} points with NaN/inf values")
+    if len(pc) == 0:
+        warn(f"{cloud}: the cloud is empty; writing a blank image")
+    proj = pj.project_cloud(pc.xyz, T, cam.K, cam.dist, size[0], size[1])
+    img = pj.render(proj, render_mode, pc.intensity, bits=bits, max_range=max_range,
+                    intensity_max=intensity_max, densify=densify)
+    if len(pc) and len(proj) == 0:
+        warn(f"{cloud}: no point lands in the image (check T_visual_lidar); writing a blank image")
+    filled = int(np.count_nonzero(img))
+    # write everything atomically; outputs appear only when all are complete
+    with atomic_path(out) as tmp:
+        if not cv2.imwrite(str(tmp), img):
+            raise DataError("cannot write PNG", out)
+    if points is not None:
+        write_text_atomic(points, pj.points_csv(proj, pc.index))
+    if overlay is not None:
+        base = picture if picture is not None else np.zeros((size[1], size[0]), np.uint8)
+        drawn = pj.overlay(base, proj, max_range=None, radius=max(1, round(2 / overlay_scale * 0.5 + 0.5)))
+        if overlay_scale != 1.0:
+            drawn = cv2.resize(drawn, None, fx=overlay_scale, fy=overlay_scale, interpolation=cv2.INTER_AREA)
+        with atomic_path(overlay) as tmp:
+            if not cv2.imwrite(str(tmp), drawn):
+                raise DataError("cannot write the overlay", overlay)
+    summary = {"cloud": str(cloud), "points": len(pc) + pc.dropped, "dropped_nonfinite": pc.dropped,
+               "in_front": proj.n_front, "in_image": len(proj), "pixels_filled": filled,
+               "width": size[0], "height": size[1], "render": render_mode, "bits": bits, "out": str(out)}
+    if as_json:
+        emit_json(summary)
+    else:
+        info(f"{len(proj)} of {len(pc)} points in the image ({proj.n_front} in front), {filled} pixels; "
+             f"wrote {out}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("project", help=(project.__doc__ or "") + "\n\n" + EXAMPLES)(project)
