@@ -15,7 +15,6 @@ import traceback
 
 import click
 import typer
-
 from artuga import __version__
 from artuga.console import err_console, is_debug, set_flags
 from artuga.errors import ArtugaError
@@ -26,7 +25,11 @@ COMMAND_MODULES = [
     "artuga.commands.calibrate",
     "artuga.commands.project",
     "artuga.commands.augment",
+    "artuga.commands.train",
+    "artuga.commands.predict",
     "artuga.commands.eval",
+    "artuga.commands.bench",
+    "artuga.commands.export",
 ]
 
 app = typer.Typer(

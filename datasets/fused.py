@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
-
 from artuga.errors import DataError
 from artuga.io import atomic_path, write_text_atomic
 

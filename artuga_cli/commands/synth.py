@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-
 from artuga.console import emit_json, info, progress
 from artuga.errors import UsageError
 

@@ -1,0 +1,182 @@
+"""`artuga synth`: generate a raw capture (SPEC 2.1) from the simulated rig.
+
+Each frame draws everything from its own generator seeded by (seed, frame), and
+the positive/negative plan is fixed by the seed up front, so the bytes written do
+not depend on the number of workers. The capture is built in a temporary folder
+beside ``out`` and renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name
+from artuga.datasets.synth import marker
+from artuga.datasets.synth.pcd import pcd_bytes
+from artuga.datasets.synth.raycast import PAD_TOP
+from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
+from artuga.datasets.synth.rig import Rig, default_rig
+from artuga.datasets.synth.scene import project_points, sample_scene
+from artuga.errors import UsageError
+from artuga.io import atomic_dir, write_text_atomic
+
+FRAME_RATE_HZ = 10.0
+SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
+                 "visible_fraction", "clutter", "decoys"]
+POSITIVE_MIN_FRACTION = 0.3
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    frames: int
+    seed: int = 0
+    visual_size: tuple[int, int] = (720, 540)
+    negatives: float = 0.15
+
+    def plan(self) -> list[str]:
+        """Intent per frame: 'positive', 'out_of_view' or 'covered' (exactly round(negatives * frames)
+        negatives, a quarter of them covered), shuffled by the seed."""
+        n_neg = int(round(self.negatives * self.frames))
+        n_cov = n_neg // 4
+        intents = ["covered"] * n_cov + ["out_of_view"] * (n_neg - n_cov) + ["positive"] * (self.frames - n_neg)
+        order = np.random.default_rng([self.seed, 0x5EED]).permutation(self.frames)
+        return [intents[i] for i in order]
+
+
+def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
+    """Visual-pixel xyxy box of the pad top (clipped to the image) and the full projected area (px^2)."""
+    uv, z = project_points(scene_pose, rig, marker.marker_outline())
+    if (z <= 0.05).any():
+        return None
+    W, H = rig.visual.width, rig.visual.height
+    full = abs(cv2.contourArea(uv.astype(np.float32)))
+    x0, y0 = np.clip(uv.min(0), 0, [W, H])
+    x1, y1 = np.clip(uv.max(0), 0, [W, H])
+    if x1 - x0 < 1 or y1 - y0 < 1:
+        return None
+    return np.array([x0, y0, x1, y1]), full
+
+
+def render_frame(index: int, intent: str, seed: int, rig: Rig) -> dict[str, Any]:
+    """Render one frame; returns its rows and the encoded files (PNG/PCD bytes)."""
+    rng = np.random.default_rng([seed, index])
+    scene = sample_scene(rng, rig, intent)
+    heater_dk = float(rng.uniform(15.0, 45.0))
+    visual, hits = render_visual(scene, rig, rng)
+    thermal = render_thermal(scene, rig, rng, heater_dk)
+    xyz, intensity = render_lidar(scene, rig, rng)
+
+    box = marker_box(scene.pose, rig)
+    visible_px = int(np.count_nonzero(hits.sid == PAD_TOP))
+    img_area = rig.visual.width * rig.visual.height
+    frac = 0.0 if box is None else visible_px / max(box[1], 1.0)
+    positive = box is not None and (frac >= POSITIVE_MIN_FRACTION or visible_px >= POSITIVE_MIN_FRACTION * img_area)
+    name = frame_name(index)
+    p = scene.pose
+    gt: list[Any] = [name, "", "", "", "", 0]
+    if positive and box is not None:
+        gt = [name, *(round(float(v), 3) for v in box[0]), 1]
+    ok_v, png_v = cv2.imencode(".png", visual, PNG_PARAMS)
+    ok_t, png_t = cv2.imencode(".png", thermal, PNG_PARAMS)
+    assert ok_v and ok_t
+    return {
+        "name": name,
+        "frames": [name, f"{index / FRAME_RATE_HZ:.3f}", round(p.alt, 4), round(p.x, 4), round(p.y, 4),
+                   round(p.yaw_deg % 360.0, 3)],
+        "gt": gt,
+        "scene": [name, round(p.roll_deg, 3), round(p.pitch_deg, 3), scene.surface, scene.lighting.mode,
+                  round(scene.lighting.t_air, 2), round(heater_dk, 2), intent, round(min(frac, 1.0), 4),
+                  "|".join(c.name for c in scene.clutter), "|".join(scene.decoys)],
+        "visual": png_v.tobytes(),
+        "thermal": png_t.tobytes(),
+        "lidar": pcd_bytes(xyz, intensity),
+    }
+
+
+def _write_frame(root: Path, result: dict[str, Any]) -> None:
+    layout = CaptureLayout(root)
+    name = result["name"]
+    for key, path in (("visual", layout.visual(name)), ("thermal", layout.thermal(name)),
+                      ("lidar", root / "lidar" / f"{name}.pcd")):
+        path.write_bytes(result[key])
+
+
+# Worker state for process pools (set by the initializer).
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(seed: int, visual_size: tuple[int, int], root: str) -> None:
+    cv2.setNumThreads(1)
+    _WORKER.update(seed=seed, rig=default_rig(visual_size), root=Path(root))
+
+
+def _work(task: tuple[int, str]) -> dict[str, Any]:
+    index, intent = task
+    result = render_frame(index, intent, _WORKER["seed"], _WORKER["rig"])
+    _write_frame(_WORKER["root"], result)
+    return {k: result[k] for k in ("frames", "gt", "scene")}
+
+
+def _csv(header: list[str], rows: Iterable[list[Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: Path) -> Iterator[dict[str, Any]]:
+    if workers <= 1:
+        _init_worker(config.seed, config.visual_size, str(root))
+        for t in tasks:
+            yield _work(t)
+        return
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(config.seed, config.visual_size, str(root))) as pool:
+        yield from pool.map(_work, tasks, chunksize=4)
+
+
+def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, overwrite: bool = False,
+                     progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None) -> dict[str, Any]:
+    """Write a capture folder; returns a summary (frames, positives, negatives, seconds, ...)."""
+    if config.frames < 1:
+        raise UsageError("--frames must be at least 1")
+    start = time.perf_counter()
+    rig = default_rig(config.visual_size)
+    tasks = list(enumerate(config.plan()))
+    with atomic_dir(out, overwrite=overwrite) as tmp:
+        for sub in ("visual", "thermal", "lidar"):
+            (tmp / sub).mkdir()
+        rig.calibration().save(tmp / "calibration.yaml")
+        stream: Iterable[dict[str, Any]] = _run(tasks, workers, config, tmp)
+        if progress is not None:
+            stream = progress(stream, len(tasks))
+        rows = list(stream)
+        write_text_atomic(tmp / "frames.csv", _csv(FRAMES_COLUMNS, (r["frames"] for r in rows)))
+        write_text_atomic(tmp / "ground_truth.csv", _csv(GT_COLUMNS, (r["gt"] for r in rows)))
+        write_text_atomic(tmp / "scene.csv", _csv(SCENE_COLUMNS, (r["scene"] for r in rows)))
+        positives = sum(int(r["gt"][5]) for r in rows)
+        meta = {"generator": "artuga synth", "seed": config.seed, "frames": config.frames,
+                "visual_size": list(config.visual_size), "positives": positives,
+                "marker": {"dictionary": "DICT_5X5_50", "ids": list(marker.MARKER_IDS),
+                           "pad_size_m": marker.PAD_SIZE, "pad_height_m": marker.PAD_HEIGHT},
+                "config": asdict(config)}
+        import yaml
+
+        write_text_atomic(tmp / "capture.yaml", yaml.safe_dump(meta, sort_keys=False))
+    return {"out": str(out), "frames": config.frames, "positives": positives,
+            "negatives": config.frames - positives, "workers": workers,
+            "seconds": round(time.perf_counter() - start, 3), "cpu_count": os.cpu_count()}

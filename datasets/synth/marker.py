@@ -1,0 +1,139 @@
+"""The ArTuga landing marker: an ArUco pattern with heated elements and
+retro-reflective parts, printed on the top of a slightly raised pad.
+
+Layout (pad coordinates in metres, origin at the pad centre, x east, y north):
+
+- pad top: PAD_SIZE square, dark rubber;
+- white field of FIELD_SIZE with the outer ArUco marker (DICT_5X5_50, id
+  OUTER_ID, BIG_SIZE wide); its centre cell is white and carries the inner
+  marker (id INNER_ID) so that the pattern stays detectable from 8 m down to
+  below 1 m;
+- a retro-reflective ring between the white field and the pad edge (high LiDAR
+  intensity);
+- five heated elements: one in each corner of the ring and one in the middle of
+  the +x edge (the asymmetric one gives the orientation in thermal).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+PAD_SIZE = 1.2
+PAD_HEIGHT = 0.08
+FIELD_SIZE = 1.0
+BIG_SIZE = 0.84
+DICTIONARY = cv2.aruco.DICT_5X5_50
+OUTER_ID = 0
+INNER_ID = 3
+MARKER_IDS = (OUTER_ID, INNER_ID)
+HEATER_SIZE = 0.08
+TEXTURE_PX = 2048
+
+# albedo (visual reflectance, 0..1), LiDAR reflectivity (0..1 Lambertian, > 1 retro-reflective)
+ALBEDO_PAD, ALBEDO_WHITE, ALBEDO_BLACK, ALBEDO_HEATER = 0.16, 0.86, 0.045, 0.35
+REFL_PAD, REFL_WHITE, REFL_BLACK, REFL_RING, REFL_HEATER = 0.10, 0.80, 0.05, 2.2, 0.30
+
+
+def heater_centres() -> np.ndarray:
+    """(5, 2) centres of the heated elements in pad coordinates (m)."""
+    c = (FIELD_SIZE + PAD_SIZE) / 4.0
+    return np.array([[c, c], [-c, c], [-c, -c], [c, -c], [c, 0.0]])
+
+
+def aruco_dictionary() -> cv2.aruco.Dictionary:
+    return cv2.aruco.getPredefinedDictionary(DICTIONARY)
+
+
+@dataclass(frozen=True)
+class MarkerTextures:
+    """Pad-top maps at several resolutions (level 0 = TEXTURE_PX square over PAD_SIZE).
+
+    albedo: list of (n, n) float32; heat: (n, n) float32 in 0..1 (heater coverage);
+    black: (n, n) float32 in 0..1 (black-paint coverage, warms in the sun);
+    refl: (n, n) float32 LiDAR reflectivity.
+    """
+
+    albedo: list[np.ndarray]
+    heat: list[np.ndarray]
+    black: list[np.ndarray]
+    refl: list[np.ndarray]
+
+    def level_for(self, metres_per_pixel: float) -> int:
+        """The pyramid level whose texel is closest to (not larger than 2x) the pixel footprint."""
+        texel = PAD_SIZE / TEXTURE_PX
+        level = int(np.floor(np.log2(max(metres_per_pixel / texel, 1.0))))
+        return min(level, len(self.albedo) - 1)
+
+
+def _to_px(v: float, n: int) -> int:
+    return int(round((v / PAD_SIZE + 0.5) * n))
+
+
+@functools.lru_cache(maxsize=2)
+def marker_textures(n: int = TEXTURE_PX) -> MarkerTextures:
+    """Build (deterministically) the pad-top texture pyramid."""
+    dictionary = aruco_dictionary()
+    albedo = np.full((n, n), ALBEDO_PAD, np.float32)
+    refl = np.full((n, n), REFL_PAD, np.float32)
+    black = np.zeros((n, n), np.float32)
+    heat = np.zeros((n, n), np.float32)
+
+    f0, f1 = _to_px(-FIELD_SIZE / 2, n), _to_px(FIELD_SIZE / 2, n)
+    r0, r1 = _to_px(-(FIELD_SIZE / 2 + 0.06), n), _to_px(FIELD_SIZE / 2 + 0.06, n)
+    refl[r0:r1, r0:r1] = REFL_RING
+    albedo[r0:r1, r0:r1] = 0.55  # grey retro-reflective tape
+    albedo[f0:f1, f0:f1] = ALBEDO_WHITE
+    refl[f0:f1, f0:f1] = REFL_WHITE
+
+    cells = dictionary.markerSize + 2
+    b0, b1 = _to_px(-BIG_SIZE / 2, n), _to_px(BIG_SIZE / 2, n)
+    big = cv2.aruco.generateImageMarker(dictionary, OUTER_ID, cells)
+    big = cv2.resize(big, (b1 - b0, b1 - b0), interpolation=cv2.INTER_NEAREST)
+    is_black = big < 128
+    cell = BIG_SIZE / cells
+    inner = 0.72 * cell
+    i0, i1 = _to_px(-inner / 2, n), _to_px(inner / 2, n)
+    small = cv2.aruco.generateImageMarker(dictionary, INNER_ID, cells)
+    small = cv2.resize(small, (i1 - i0, i1 - i0), interpolation=cv2.INTER_NEAREST) < 128
+    is_black[i0 - b0:i1 - b0, i0 - b0:i1 - b0] = small
+    region = (slice(b0, b1), slice(b0, b1))
+    albedo[region] = np.where(is_black, ALBEDO_BLACK, ALBEDO_WHITE)
+    refl[region] = np.where(is_black, REFL_BLACK, REFL_WHITE)
+    black[region] = is_black.astype(np.float32)
+
+    hs = HEATER_SIZE / 2
+    for cx, cy in heater_centres():
+        # image rows grow with -y (north up in the texture), columns with +x
+        x0, x1 = _to_px(cx - hs, n), _to_px(cx + hs, n)
+        y0, y1 = _to_px(-cy - hs, n), _to_px(-cy + hs, n)
+        heat[y0:y1, x0:x1] = 1.0
+        albedo[y0:y1, x0:x1] = ALBEDO_HEATER
+        refl[y0:y1, x0:x1] = REFL_HEATER
+    heat = cv2.GaussianBlur(heat, (0, 0), n * 0.012)  # heat spreads into the pad around each element
+
+    levels: dict[str, list[np.ndarray]] = {"albedo": [albedo], "heat": [heat], "black": [black], "refl": [refl]}
+    while levels["albedo"][-1].shape[0] > 32:
+        for key in levels:
+            levels[key].append(cv2.pyrDown(levels[key][-1]))
+    return MarkerTextures(**levels)
+
+
+def pad_texel_coords(x: np.ndarray, y: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pad coordinates (m) -> texel coordinates (col, row) of a ``size`` texture, float32."""
+    col = (x / PAD_SIZE + 0.5) * size - 0.5
+    row = (-y / PAD_SIZE + 0.5) * size - 0.5
+    return col.astype(np.float32), row.astype(np.float32)
+
+
+def marker_outline(z: float = PAD_HEIGHT, per_edge: int = 16) -> np.ndarray:
+    """(4 * per_edge, 3) points along the edge of the pad top, world frame (pad at origin)."""
+    h = PAD_SIZE / 2
+    s = np.linspace(-h, h, per_edge, endpoint=False)
+    edges = [np.stack([s, np.full_like(s, -h)], 1), np.stack([np.full_like(s, h), s], 1),
+             np.stack([-s, np.full_like(s, h)], 1), np.stack([np.full_like(s, -h), -s], 1)]
+    xy = np.concatenate(edges)
+    return np.concatenate([xy, np.full((len(xy), 1), z)], 1)

@@ -1,0 +1,122 @@
+"""`artuga synth --preview`: a grid of frames, one row each, visual | thermal | LiDAR with boxes.
+
+Everything is read back from the written capture and mapped through its
+calibration.yaml (not from simulator internals): the LiDAR scan is projected into
+the visual camera, and the box is carried into the thermal image through the
+plane at the marker's LiDAR depth.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+from artuga.datasets.capture import CaptureLayout
+from artuga.errors import DataError
+from artuga.fusion.calibration import Calibration, load_calibration
+from artuga.io import atomic_path
+
+TILE = (320, 240)
+
+
+def read_pcd_xyzi(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read the binary x y z intensity PCD that `artuga synth` writes: (N, 3), (N,)."""
+    raw = path.read_bytes()
+    end = raw.index(b"DATA binary\n") + len(b"DATA binary\n")
+    data = np.frombuffer(raw[end:], "<f4").reshape(-1, 4)
+    return data[:, :3], data[:, 3]
+
+
+def lidar_in_visual(cal: Calibration, xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Project LiDAR points (N, 3) into the visual image: pixels (M, 2), depth (M,), kept index (M,)."""
+    T = cal.T_visual_lidar
+    pc = xyz @ T[:3, :3].T + T[:3, 3]
+    keep = np.flatnonzero(pc[:, 2] > 0.1)
+    uv, _ = cv2.projectPoints(pc[keep].reshape(-1, 1, 3).astype(np.float64), np.zeros(3), np.zeros(3),
+                              cal.visual.K, cal.visual.dist)
+    uv = uv.reshape(-1, 2)
+    W, H = cal.visual.width, cal.visual.height
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
+    return uv[inside], pc[keep[inside], 2], keep[inside]
+
+
+def box_in_thermal(cal: Calibration, box: np.ndarray, depth: float) -> np.ndarray:
+    """Carry a visual xyxy box (4,) to thermal pixels through the plane z = depth (visual frame)."""
+    assert cal.thermal is not None and cal.T_visual_thermal is not None
+    x0, y0, x1, y1 = box
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64).reshape(-1, 1, 2)
+    n = cv2.undistortPoints(corners, cal.visual.K, cal.visual.dist).reshape(-1, 2)
+    pts_v = np.c_[n * depth, np.full(len(n), depth)]
+    T_tv = np.linalg.inv(cal.T_visual_thermal)
+    pts_t = pts_v @ T_tv[:3, :3].T + T_tv[:3, 3]
+    uv, _ = cv2.projectPoints(pts_t.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cal.thermal.K, cal.thermal.dist)
+    uv = uv.reshape(-1, 2)
+    return np.array([*uv.min(0), *uv.max(0)])
+
+
+def _draw_box(img: np.ndarray, box: np.ndarray | None, sx: float, sy: float) -> None:
+    if box is None:
+        return
+    p0 = (int(box[0] * sx), int(box[1] * sy))
+    p1 = (int(box[2] * sx), int(box[3] * sy))
+    cv2.rectangle(img, p0, p1, (0, 255, 0), 2)
+
+
+def _label(img: np.ndarray, text: str) -> None:
+    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+
+
+def preview_tiles(capture: Path, frame: str, gt_row: pd.Series | None, cal: Calibration) -> list[np.ndarray]:
+    lay = CaptureLayout(capture)
+    vis = cv2.imread(str(lay.visual(frame)), cv2.IMREAD_COLOR)
+    th = cv2.imread(str(lay.thermal(frame)), cv2.IMREAD_UNCHANGED)
+    if vis is None or th is None:
+        raise DataError("cannot read the frame's images", lay.visual(frame))
+    xyz, inten = read_pcd_xyzi(lay.lidar(frame))
+    box = None
+    if gt_row is not None and int(gt_row["objectness"]) == 1:
+        box = gt_row[["xmin", "ymin", "xmax", "ymax"]].to_numpy(float)
+    uv, depth, idx = lidar_in_visual(cal, xyz)
+    W, H = cal.visual.width, cal.visual.height
+    lid = np.zeros((H, W), np.uint8)
+    val = np.clip(inten[idx] / 255.0 * 255 * 1.5, 0, 255).astype(np.uint8)
+    lid[uv[:, 1].astype(int), uv[:, 0].astype(int)] = val
+    lid = cv2.dilate(lid, np.ones((5, 5), np.uint8))
+    lid_c = cv2.applyColorMap(lid, cv2.COLORMAP_VIRIDIS)
+    lid_c[lid == 0] = 0
+    t = th.astype(np.float32) / 100.0
+    lo, hi = np.percentile(t, [1, 99.9])
+    th8 = np.clip((t - lo) / max(hi - lo, 0.1) * 255, 0, 255).astype(np.uint8)
+    th_c = cv2.applyColorMap(th8, cv2.COLORMAP_INFERNO)
+    tbox = None
+    if box is not None:
+        inb = (uv[:, 0] >= box[0]) & (uv[:, 0] < box[2]) & (uv[:, 1] >= box[1]) & (uv[:, 1] < box[3])
+        d = float(np.median(depth[inb])) if inb.any() else 3.0
+        tbox = box_in_thermal(cal, box, d)
+    tiles = []
+    for img, b, (w, h), name in ((vis, box, (W, H), "visual"), (th_c, tbox, th.shape[::-1], "thermal"),
+                                 (lid_c, box, (W, H), "lidar -> visual")):
+        tile = cv2.resize(img, TILE, interpolation=cv2.INTER_AREA)
+        _draw_box(tile, b, TILE[0] / w, TILE[1] / h)
+        _label(tile, f"{frame} {name}")
+        tiles.append(tile)
+    return tiles
+
+
+def write_preview(capture: str | Path, out: str | Path, max_rows: int = 4) -> None:
+    """Write a PNG grid of up to ``max_rows`` frames (positives first, one negative if any)."""
+    capture = Path(capture)
+    lay = CaptureLayout(capture)
+    cal = load_calibration(lay.calibration)
+    gt = pd.read_csv(lay.ground_truth, dtype={"frame": str})
+    pos = gt[gt["objectness"] == 1]
+    neg = gt[gt["objectness"] == 0]
+    chosen = pd.concat([pos.head(max_rows - (1 if len(neg) else 0)), neg.head(1)]).head(max_rows)
+    rows = [np.hstack(preview_tiles(capture, r["frame"], r, cal)) for _, r in chosen.iterrows()]
+    grid = np.vstack(rows)
+    with atomic_path(out) as tmp:
+        if not cv2.imwrite(str(tmp), grid):
+            raise DataError("cannot write PNG", out)
