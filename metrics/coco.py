@@ -501,7 +501,7 @@ def load_coco_dt(path: str | Path, gt: CocoGroundTruth) -> CocoDetections:
     ii = _index_of(gt.image_ids, img)
     if (ii < 0).any():
         i = int(np.flatnonzero(ii < 0)[0])
-        raise DataError(f"detection {i}: image_id {img[i]!r} is not in the ground truth's images", path)
+        raise DataError(f"detection {i}: image_id {img[i].item()!r} is not in the ground truth's images", path)
     ci = _index_of(gt.cat_ids, cat)
     keep = np.flatnonzero(ci >= 0)
     keep = keep[np.argsort(ii[keep], kind="stable")]
