@@ -15,6 +15,11 @@ import traceback
 
 import click
 import typer
+
+try:  # typer >= 0.16 vendors its own copy of click
+    from typer._click import exceptions as _typer_click
+except ImportError:  # pragma: no cover - older typer uses click itself
+    _typer_click = click.exceptions
 from artuga import __version__
 from artuga.console import err_console, is_debug, set_flags
 from artuga.errors import ArtugaError
@@ -78,6 +83,13 @@ def _split_global_flags(args: list[str]) -> tuple[list[str], dict[str, bool]]:
     return rest, flags
 
 
+_EXIT = tuple({click.exceptions.Exit, typer.Exit})
+_USAGE = tuple({click.UsageError, _typer_click.UsageError})
+_NO_ARGS_HELP = tuple({getattr(click.exceptions, "NoArgsIsHelpError", _typer_click.NoArgsIsHelpError),
+                       getattr(_typer_click, "NoArgsIsHelpError", click.UsageError)})
+_ABORT = tuple({click.Abort, typer.Abort})
+
+
 def _one_line(text: str) -> str:
     return re.sub(r"\s+", " ", text).strip()
 
@@ -91,13 +103,17 @@ def main(argv: list[str] | None = None) -> None:
     try:
         result = command.main(args=args, prog_name="artuga", standalone_mode=False)
         code = result if isinstance(result, int) else 0
-    except click.exceptions.Exit as exc:
-        code = exc.exit_code
-    except click.UsageError as exc:
-        where = exc.ctx.command_path if exc.ctx is not None else "artuga"
+    except _EXIT as exc:
+        code = getattr(exc, "exit_code", 0)
+    except _NO_ARGS_HELP as exc:
+        if exc.ctx is not None:
+            err_console.print(exc.ctx.get_help(), markup=False)
+        code = 2
+    except _USAGE as exc:
+        where = exc.ctx.command_path if getattr(exc, "ctx", None) is not None else "artuga"
         err_console.print(f"{where}: error: {_one_line(exc.format_message())}", markup=False, soft_wrap=True)
         code = 2
-    except click.Abort:
+    except _ABORT:
         err_console.print("artuga: aborted", markup=False)
         code = 130
     except KeyboardInterrupt:

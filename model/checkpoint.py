@@ -46,7 +46,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DataError(f"not a loadable checkpoint (weights_only load refused: {first[:160]})",
                         path) from exc
-    except (RuntimeError, EOFError, OSError, ValueError, AttributeError, KeyError, TypeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - torch.load on arbitrary bytes raises many kinds
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DataError(f"not a PyTorch checkpoint ({first[:160]})", path) from exc
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:

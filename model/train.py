@@ -305,14 +305,16 @@ def _train(opts: TrainOptions, device: torch.device, ddp: _Dist, progress: Progr
     else:
         cfg = _resolve_config(opts, device)
         channels = list(info_.channels)
-    if ddp.main:
-        run.mkdir(parents=True, exist_ok=True)
-    ddp.barrier()
-
     train_labels = labels[labels["split"] == "train"]
     val_labels = labels[labels["split"] == "val"].reset_index(drop=True)
     train_ds = FusedDataset(opts.data, "train", cfg.input_size, channels, labels=train_labels, info=info_)
     val_ds = FusedDataset(opts.data, "val", cfg.input_size, channels, labels=val_labels, info=info_)
+    if ddp.main:
+        try:
+            run.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create the run folder ({exc.strerror or exc})", run) from exc
+    ddp.barrier()
 
     torch.manual_seed(opts.seed)
     model = ViTAL(cfg).to(device)

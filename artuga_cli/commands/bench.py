@@ -1,0 +1,59 @@
+"""`artuga bench`: parameters, GFLOPs, latency and throughput of ViTAL and a ViT-B/16 baseline."""
+
+from __future__ import annotations
+
+import typer
+from artuga.console import emit_json, info
+from artuga.errors import UsageError
+
+EXAMPLES = """
+Examples:
+
+  artuga bench
+
+  artuga bench --preset tiny --json
+
+  artuga bench --runs 50 --no-onnx
+"""
+
+
+def bench(
+    preset: str = typer.Option("paper", "--preset", help="ViTAL preset: paper or tiny."),
+    runs: int = typer.Option(20, "--runs", min=1, help="Timed batch-1 runs (median reported)."),
+    batch_runs: int = typer.Option(3, "--batch-runs", min=1, help="Timed batch-16 runs."),
+    onnx: bool = typer.Option(True, "--onnx/--no-onnx", help="Also time ONNX Runtime."),
+    baseline: bool = typer.Option(True, "--baseline/--no-baseline", help="Also time ViT-B/16."),
+    as_json: bool = typer.Option(False, "--json", help="Print the figures as one JSON object on stdout."),
+) -> None:
+    """Benchmark on this machine's CPU: ViTAL vs ViT-B/16, PyTorch eager and ONNX Runtime."""
+    from artuga.model.bench import run_bench
+
+    if preset not in ("paper", "tiny"):
+        raise UsageError(f"--preset must be paper or tiny (got {preset!r})")
+    res = run_bench(preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline)
+    if as_json:
+        emit_json(res)
+        return
+    cols = [
+        "parameters",
+        "gflops",
+        "latency_ms",
+        "throughput_ips",
+        "onnx_latency_ms",
+        "onnx_throughput_ips",
+        "achieved_gflops_per_s",
+    ]
+    info("model     " + "  ".join(f"{c:>14}" for c in cols))
+    for name in ("vital", "vit_b16"):
+        if name in res:
+            info(f"{name:<9} " + "  ".join(f"{res[name].get(c, float('nan')):>14,}" for c in cols))
+    if "latency_ratio_vital_over_vit_b16" in res:
+        info(f"latency ViTAL / ViT-B/16: {res['latency_ratio_vital_over_vit_b16']:.2f}")
+    info(
+        f"matmul peak: {res['machine']['matmul_peak_gflops_per_s']:.1f} GFLOP/s "
+        f"({res['machine']['torch_threads']} threads)"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("bench", help=(bench.__doc__ or "") + "\n\n" + EXAMPLES)(bench)

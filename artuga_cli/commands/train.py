@@ -1,0 +1,123 @@
+"""`artuga train`: train the ViTAL detector on a fused dataset with the paper's recipe."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from artuga.console import emit_json, info, progress
+from artuga.errors import UsageError
+
+EXAMPLES = """
+Examples:
+
+  artuga train                                   # ./dataset, preset auto, 200 epochs -> runs/train/exp
+
+  artuga train --data dataset --preset tiny --epochs 60 --out runs/tiny
+
+  artuga train --out runs/tiny --resume          # continue exactly where it stopped
+
+  artuga train --data dataset --preset paper --device cuda --loss diou
+
+  torchrun --nproc-per-node 2 -m artuga train --data dataset --preset paper --out runs/ddp
+"""
+
+
+def parse_widths(text: str | None) -> tuple[int, int, int] | None:
+    if text is None:
+        return None
+    try:
+        widths = tuple(int(v) for v in text.replace("x", ",").split(","))
+    except ValueError as exc:
+        raise UsageError(f"--widths must be three integers like 16,32,320 (got {text!r})") from exc
+    if len(widths) != 3 or min(widths) <= 0:
+        raise UsageError(f"--widths must be three positive integers like 16,32,320 (got {text!r})")
+    return widths  # type: ignore[return-value]
+
+
+def train(
+    data: Path = typer.Option(
+        Path("dataset"),
+        "--data",
+        help="Fused dataset folder (SPEC 2.3) with train and val splits. Default: ./dataset.",
+    ),
+    preset: str = typer.Option(
+        "auto", "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."
+    ),
+    epochs: int | None = typer.Option(
+        None, "--epochs", min=1, help="Epochs (default 200, the paper's; with --resume the run's own value)."
+    ),
+    batch: int = typer.Option(16, "--batch", min=1, help="Batch size (per process under torchrun)."),
+    lr: float = typer.Option(3e-4, "--lr", help="AdamW learning rate."),
+    patience: int = typer.Option(
+        30, "--patience", min=1, help="Early stopping: epochs without a better val loss."
+    ),
+    lr_patience: int = typer.Option(
+        10, "--lr-patience", min=0, help="ReduceLROnPlateau patience (epochs) before lr x 0.1."
+    ),
+    out: Path | None = typer.Option(
+        None,
+        "--out",
+        help="Run folder (default runs/train/<next free name>; with --resume: the latest run there).",
+    ),
+    resume: bool = typer.Option(False, "--resume", help="Continue RUNDIR/last.pt exactly."),
+    seed: int = typer.Option(0, "--seed", help="Seed of initialization, shuffling and dropout."),
+    device: str = typer.Option("auto", "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps."),
+    workers: int = typer.Option(
+        0, "--workers", min=0, help="DataLoader worker processes (images are in memory)."
+    ),
+    loss: str = typer.Option("ciou", "--loss", help="Box loss on positives: ciou, diou or giou."),
+    input_size: int | None = typer.Option(None, "--input-size", help="Override the preset's input size."),
+    widths: str | None = typer.Option(None, "--widths", help="Override the stem widths, e.g. 16,32,320."),
+    embed_dim: int | None = typer.Option(None, "--embed-dim", help="Override e_d (d_model = 3 e_d)."),
+    depth: int | None = typer.Option(None, "--depth", help="Override the number of encoder layers."),
+    heads: int | None = typer.Option(
+        None, "--heads", help="Override the attention heads (must divide 3 e_d)."
+    ),
+    amp: bool = typer.Option(True, "--amp/--no-amp", help="Mixed precision on CUDA."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Train ViTAL: AdamW(0.9, 0.999, 1e-8, wd 0.01), ReduceLROnPlateau on val loss (x0.1, min 1e-6,
+    threshold 0.05), early stopping; writes best.pt, last.pt, results.csv, results.png."""
+    from artuga.model.train import TrainOptions
+    from artuga.model.train import train as run_train
+
+    if preset not in ("auto", "tiny", "paper"):
+        raise UsageError(f"--preset must be tiny, paper or auto (got {preset!r})")
+    overrides = {
+        "input_size": input_size,
+        "widths": parse_widths(widths),
+        "embed_dim": embed_dim,
+        "depth": depth,
+        "heads": heads,
+    }
+    opts = TrainOptions(
+        data=data,
+        out=out,
+        preset=preset,
+        epochs=epochs,
+        batch=batch,
+        lr=lr,
+        patience=patience,
+        lr_patience=lr_patience,
+        resume=resume,
+        seed=seed,
+        device=device,
+        workers=workers,
+        loss=loss,
+        amp=amp,
+        overrides={k: v for k, v in overrides.items() if v is not None},
+    )
+    summary = run_train(opts, progress=lambda it, total, desc: progress(it, total, desc))
+    last = summary["last"] or {}
+    info(
+        f"done: {summary['run']} (best epoch {summary['best_epoch']}, val loss {summary['best_val_loss']:.4f}"
+        + (f", AP50 {last.get('ap50', float('nan')):.3f}" if last else "")
+        + ")"
+    )
+    if as_json:
+        emit_json(summary)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train", help=(train.__doc__ or "") + "\n\n" + EXAMPLES)(train)

@@ -1,0 +1,147 @@
+"""`artuga train`: a few real training steps on a small PNG dataset, resume exactness, bad input."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from artuga.model.train import RESULTS_COLUMNS, TrainOptions, train
+from model_fixtures import make_fused_dataset
+
+SMALL = ["--preset", "tiny", "--input-size", "32", "--widths", "4,8,16", "--embed-dim", "16",
+         "--depth", "1", "--heads", "2"]
+SMALL_OVERRIDES = {"input_size": 32, "widths": (4, 8, 16), "embed_dim": 16, "depth": 1, "heads": 2}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    return make_fused_dataset(tmp_path_factory.mktemp("ds") / "dataset", n=40, size=64, seed=1)
+
+
+def _one_line_error(code: int, err: str, *needles: str) -> None:
+    assert code == 1, err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_train_cli_writes_run_files(cli, dataset, tmp_path):
+    run = tmp_path / "run"
+    code, out, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--out", run, "--json")
+    assert code == 0, err
+    import json
+
+    summary = json.loads(out)
+    assert summary["epochs"] == 2 and summary["preset"] == "tiny"
+    for name in ("best.pt", "last.pt", "results.csv", "results.png"):
+        assert (run / name).is_file(), name
+    df = pd.read_csv(run / "results.csv")
+    assert list(df.columns) == RESULTS_COLUMNS and list(df["epoch"]) == [1, 2]
+    assert df[["train_loss", "val_loss", "acc", "ap50"]].notna().all().all()
+    ckpt = torch.load(run / "last.pt", weights_only=True)
+    assert ckpt["format"] == "artuga.vital" and ckpt["epoch"] == 2
+    assert ckpt["config"]["input_size"] == 32 and ckpt["channels"] == ["visual", "thermal", "lidar"]
+    assert not list(run.glob("*.partial*"))
+    # a second run into the same folder without --resume is refused
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "1", "--out", run)
+    _one_line_error(code, err, "not empty")
+
+
+def test_training_reduces_loss(dataset, tmp_path):
+    summary = train(TrainOptions(data=dataset, out=tmp_path / "r", preset="tiny", epochs=6, lr=1e-3,
+                                 overrides=SMALL_OVERRIDES, figures=False))
+    df = pd.read_csv(tmp_path / "r" / "results.csv")
+    assert summary["epochs"] == 6
+    assert df["train_loss"].iloc[-1] < df["train_loss"].iloc[0]
+
+
+def _state(path: Path) -> dict:
+    return torch.load(path, weights_only=True)
+
+
+def test_resume_is_exact(dataset, tmp_path):
+    common = {"data": dataset, "preset": "tiny", "overrides": SMALL_OVERRIDES, "figures": False, "seed": 3}
+    train(TrainOptions(out=tmp_path / "straight", epochs=2, **common))
+    train(TrainOptions(out=tmp_path / "split", epochs=1, **common))
+    train(TrainOptions(out=tmp_path / "split", epochs=2, resume=True, **common))
+    a, b = _state(tmp_path / "straight" / "last.pt"), _state(tmp_path / "split" / "last.pt")
+    assert b["epoch"] == 2
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
+    for sa, sb in zip(a["optimizer"]["state"].values(), b["optimizer"]["state"].values(), strict=True):
+        assert torch.equal(sa["exp_avg"], sb["exp_avg"])
+    assert a["scheduler"] == b["scheduler"]
+    ra = pd.read_csv(tmp_path / "straight" / "results.csv").drop(columns="seconds")
+    rb = pd.read_csv(tmp_path / "split" / "results.csv").drop(columns="seconds")
+    pd.testing.assert_frame_equal(ra, rb)
+
+
+def test_resume_with_nothing_to_resume(cli, dataset, tmp_path, monkeypatch):
+    code, _, err = cli("train", "--data", dataset, "--resume", "--out", tmp_path / "none")
+    _one_line_error(code, err, "nothing to resume", "last.pt")
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli("train", "--data", dataset, "--resume")
+    _one_line_error(code, err, "nothing to resume")
+
+
+def test_train_without_arguments_needs_a_dataset(cli, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli("train")
+    _one_line_error(code, err, "dataset", "dataset.yaml", "not found")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_no_positives(cli, tmp_path):
+    ds = make_fused_dataset(tmp_path / "neg", n=12, size=32, positives=False)
+    code, _, err = cli("train", "--data", ds, *SMALL, "--epochs", "1", "--out", tmp_path / "run")
+    _one_line_error(code, err, "labels.csv", "no positive")
+    assert not (tmp_path / "run").exists()
+
+
+def test_no_validation_split(cli, tmp_path):
+    ds = make_fused_dataset(tmp_path / "noval", n=12, size=32, splits=(1.0, 0.0))
+    code, _, err = cli("train", "--data", ds, *SMALL, "--epochs", "1", "--out", tmp_path / "run")
+    _one_line_error(code, err, "labels.csv", "no validation split")
+    assert not (tmp_path / "run").exists()
+
+
+def test_mismatched_image_sizes(cli, tmp_path):
+    ds = make_fused_dataset(tmp_path / "mixed", n=12, size=32)
+    cv2.imwrite(str(ds / "images" / "0003.png"), np.zeros((40, 32, 3), np.uint8))
+    code, _, err = cli("train", "--data", ds, *SMALL, "--epochs", "1", "--out", tmp_path / "run")
+    _one_line_error(code, err, "0003.png", "32x40")
+    assert not (tmp_path / "run").exists()
+
+
+def test_resume_with_another_preset_or_garbage(cli, dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    train(TrainOptions(data=dataset, out=run, preset="tiny", epochs=1, overrides=SMALL_OVERRIDES, figures=False))
+    capsys.readouterr()
+    code, _, err = cli("train", "--data", dataset, "--preset", "paper", "--resume", "--out", run)
+    _one_line_error(code, err, "last.pt", "preset 'tiny'")
+    (run / "last.pt").write_bytes(b"this is not a checkpoint")
+    code, _, err = cli("train", "--data", dataset, "--resume", "--out", run)
+    _one_line_error(code, err, "last.pt")
+
+
+def test_distributed_two_gloo_processes(dataset, tmp_path):
+    run = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+           "-m", "artuga", "train", "--data", str(dataset), *SMALL, "--epochs", "1", "--out", str(run),
+           "--device", "cpu"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    df = pd.read_csv(run / "results.csv")
+    assert len(df) == 1
+    ckpt = torch.load(run / "last.pt", weights_only=True)
+    assert ckpt["epoch"] == 1
