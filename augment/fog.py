@@ -95,21 +95,30 @@ def fog_lidar(plane: np.ndarray, tau: np.ndarray, rng: np.random.Generator, enco
     if encoding not in LIDAR_ENCODINGS:
         raise ValueError(f"lidar encoding must be one of {LIDAR_ENCODINGS}, got {encoding!r}")
     out = plane.copy()
-    tau_l = tau * np.float32(LIDAR_RATIO)
-    att = 1.0 - cv2.exp(-tau_l)  # 1 - t_l, (H, W)
-    ys, xs = np.nonzero(plane)
-    if ys.size:
-        v = plane[ys, xs].astype(np.float32)
-        weak = v * np.float32(1 / 255) if encoding != "intensity" else 1.0 - v * np.float32(1 / 255)
-        weight = weak + np.float32(0.5)
-        keep = rng.random(ys.size, dtype=np.float32) < np.exp(-tau_l[ys, xs] * weight)
-        sigma = np.float32(LIDAR_NOISE) * att[ys, xs] * weight
-        noisy = v + sigma * rng.standard_normal(ys.size, dtype=np.float32)
-        out[ys, xs] = np.where(keep, np.clip(noisy + np.float32(0.5), 1, 255), 0).astype(np.uint8)
-    false = rng.random(plane.shape, dtype=np.float32) < att * np.float32(FALSE_RETURN_RATE)
-    k = int(np.count_nonzero(false))
+    flat_out = out.reshape(-1)
+    tau_l = tau.reshape(-1) * np.float32(LIDAR_RATIO)
+    idx = np.flatnonzero(plane)
+    if idx.size:
+        v = plane.reshape(-1)[idx].astype(np.float32)
+        tl = tau_l[idx]
+        if encoding == "intensity":
+            weight = np.float32(1.5) - v * np.float32(1 / 255)
+        else:
+            weight = v * np.float32(1 / 255) + np.float32(0.5)
+        t = np.exp(-tl * weight)  # survival probability of each return
+        keep = rng.random(idx.size, dtype=np.float32) < t
+        sigma = np.float32(LIDAR_NOISE) * (1.0 - np.exp(-tl)) * weight
+        noisy = v + sigma * rng.standard_normal(idx.size, dtype=np.float32)
+        flat_out[idx] = np.where(keep, np.clip(noisy + np.float32(0.5), 1, 255), 0).astype(np.uint8)
+    # near false returns, rate FALSE_RETURN_RATE * (1 - t_l) per pixel: thinning of a uniform process
+    n = flat_out.size
+    top = float(FALSE_RETURN_RATE * (1.0 - np.exp(-float(tau_l.max()))))
+    k = int(rng.binomial(n, top)) if top > 0 else 0
     if k:
-        out[false] = rng.integers(NEAR_VALUES[0], NEAR_VALUES[1] + 1, size=k, dtype=np.uint8)
+        pos = rng.integers(0, n, size=k)
+        rate = np.float32(FALSE_RETURN_RATE) * (1.0 - np.exp(-tau_l[pos]))
+        pos = pos[rng.random(k, dtype=np.float32) * np.float32(top) < rate]
+        flat_out[pos] = rng.integers(NEAR_VALUES[0], NEAR_VALUES[1] + 1, size=pos.size, dtype=np.uint8)
     return out
 
 
