@@ -1,0 +1,205 @@
+"""`artuga eval`: CSV and COCO modes, JSON keys, tables, bad input (exit code, one line, nothing written)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+LABELS = """image,xmin,ymin,xmax,ymax,objectness,split
+images/000000.png,0,0,10,10,1,test
+images/000001.png,20,20,40,50,1,test
+images/000002.png,,,,,0,test
+images/000003.png,5,5,15,15,1,train
+images/000004.png,,,,,0,train
+"""
+PREDICTIONS = """image,score,xmin,ymin,xmax,ymax
+images/000000.png,0.9,0,0,10,10
+images/000001.png,0.8,20,20,40,35
+images/000001.png,0.3,100,100,110,110
+images/000002.png,0.6,1,1,5,5
+images/000003.png,0.2,5,5,15,15
+"""
+FRAMES = """frame,timestamp,altitude_m
+000000,0.0,1.0
+000001,0.1,2.5
+000002,0.2,4.0
+000003,0.3,6.0
+000004,0.4,7.5
+"""
+SPEC_JSON_KEYS = {"n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
+                  "acc_obj", "acc_box"}
+
+
+@pytest.fixture
+def files(tmp_path: Path) -> tuple[Path, Path]:
+    (tmp_path / "labels.csv").write_text(LABELS)
+    (tmp_path / "predictions.csv").write_text(PREDICTIONS)
+    return tmp_path / "labels.csv", tmp_path / "predictions.csv"
+
+
+def one_line_error(code: int, out: str, err: str, expected_code: int = 1) -> str:
+    assert code == expected_code, err
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_json_has_spec_keys_and_hand_values(cli, files):
+    labels, preds = files
+    code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--json")
+    assert code == 0, err
+    m = json.loads(out)
+    assert SPEC_JSON_KEYS <= set(m)
+    assert (m["n_images"], m["n_positive"]) == (5, 3)
+    assert m["tpr"] == pytest.approx(2 / 3)  # image 3's best score 0.2 < 0.5
+    assert m["tnr"] == pytest.approx(0.5)  # image 2 fires at 0.6
+    # 0.9 TP; 0.8 on image 1: IoU 300/600 = 0.5 -> TP; 0.6 on a negative -> FP; FN: image 3.
+    assert (m["tp"], m["fp"], m["fn"]) == (2, 1, 1)
+    assert m["precision"] == pytest.approx(2 / 3) and m["recall"] == pytest.approx(2 / 3)
+    assert m["acc_box"] == pytest.approx((1 + 0.5 + 1) / 3)
+
+
+def test_conf_iou_split_options(cli, files):
+    labels, preds = files
+    code, out, _ = cli("eval", "--labels", labels, "--predictions", preds, "--json", "--conf", "0.1",
+                       "--iou", "0.6")
+    m = json.loads(out)
+    assert code == 0 and m["conf"] == 0.1 and m["iou"] == 0.6
+    assert (m["tp"], m["fp"], m["fn"]) == (2, 3, 1)  # 0.8 box (IoU 0.5) no longer a TP; 0.2 box is
+    code, out, _ = cli("eval", "--labels", labels, "--predictions", preds, "--json", "--split", "test")
+    m = json.loads(out)
+    assert code == 0 and (m["n_images"], m["n_positive"], m["n_predictions"]) == (3, 2, 4)
+
+
+def test_table_on_stderr_and_out_files(cli, files, tmp_path):
+    labels, preds = files
+    code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--out", tmp_path / "res" / "m")
+    assert code == 0 and out == ""
+    for header in ("TPR", "Recall", "F1", "AP50", "AP50:95", "All"):
+        assert header in err
+    rows = json.loads((tmp_path / "res" / "m.json").read_text())["rows"]
+    assert rows[0]["condition"] == "All" and SPEC_JSON_KEYS <= set(rows[0])
+    assert (tmp_path / "res" / "m.csv").read_text().startswith("condition,")
+    assert "| All |" in (tmp_path / "res" / "m.md").read_text()
+
+
+def test_altitude_breakdown(cli, files, tmp_path):
+    labels, preds = files
+    (tmp_path / "frames.csv").write_text(FRAMES)
+    code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--json", "--altitude",
+                         tmp_path / "frames.csv", "--bands", "0,3,8")
+    assert code == 0, err
+    bands = json.loads(out)["altitude"]
+    assert [b["condition"] for b in bands] == ["0-3 m", "3-8 m"]
+    assert [b["n_images"] for b in bands] == [2, 3]
+    assert bands[0]["tpr"] == 1.0 and bands[0]["tnr"] is None  # no negatives in 0-3 m: null in JSON
+    code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--altitude",
+                         tmp_path / "frames.csv")
+    assert code == 0 and " m " in err
+
+
+@pytest.mark.parametrize("case", ["val2014_100", "small"])
+def test_coco_fixtures_via_cli(cli, test_data, case):
+    root = test_data / "coco" / case
+    expected = json.loads((root / "expected_stats.json").read_text())
+    if case == "small":
+        gt, dt, want = root / "gt.json", root / "dt.json", expected["expected"]["bbox"]
+    else:
+        gt = root / "instances_val2014_100.json"
+        dt = root / "instances_val2014_fakebbox100_results.json"
+        want = expected["expected_bbox"]
+    code, out, err = cli("eval", "--coco-gt", gt, "--coco-dt", dt, "--json")
+    assert code == 0, err
+    stats = json.loads(out)
+    assert list(stats) == expected["stats_order"]
+    np.testing.assert_allclose([stats[k] for k in expected["stats_order"]], want, rtol=0, atol=1e-10)
+    code, out, err = cli("eval", "--coco-gt", gt, "--coco-dt", dt)
+    assert code == 0 and out == "" and "AR100" in err
+
+
+@pytest.mark.parametrize("body, message", [
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,0.9,12,0,10,10\n", "row 2: xmin > xmax"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,0.9,0,0,10,10\nimages/000001.png,0.5,0,9,10,3\n",
+     "row 3: ymin > ymax"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,0.9,0,,10,10\n", "row 2: ymin must be a finite number"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,0.9,nan,0,10,10\n", "row 2: xmin must be a finite"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,abc,0,0,10,10\n", "row 2: score must be a finite"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,1.5,0,0,10,10\n", "row 2: score must be in [0, 1]"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,-0.1,0,0,10,10\n", "row 2: score must be in [0, 1]"),
+    ("image,score,xmin,ymin,xmax,ymax\nimages/000000.png,0.5,0,0,1,1\nimages/999.png,0.5,0,0,1,1\n",
+     "row 3: image 'images/999.png' is not in the labels"),
+    ("", "file is empty"),
+    ("image,score,xmin\nimages/000000.png,0.5,1\n", "missing columns ['ymin', 'xmax', 'ymax']"),
+])
+def test_bad_predictions(cli, files, tmp_path, body, message):
+    labels, _ = files
+    bad = tmp_path / "bad.csv"
+    bad.write_text(body)
+    out_stem = tmp_path / "out" / "m"
+    code, out, err = cli("eval", "--labels", labels, "--predictions", bad, "--out", out_stem)
+    line = one_line_error(code, out, err)
+    assert str(bad) in line and message in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_header_only_predictions_are_zero_predictions(cli, files, tmp_path):
+    labels, _ = files
+    (tmp_path / "none.csv").write_text("image,score,xmin,ymin,xmax,ymax\n")
+    code, out, err = cli("eval", "--labels", labels, "--predictions", tmp_path / "none.csv", "--json")
+    m = json.loads(out)
+    assert code == 0 and m["n_predictions"] == 0 and m["tpr"] == 0.0 and m["tnr"] == 1.0
+
+
+def test_bad_labels_and_missing_files(cli, files, tmp_path):
+    labels, preds = files
+    (tmp_path / "empty.csv").write_text("")
+    line = one_line_error(*cli("eval", "--labels", tmp_path / "empty.csv", "--predictions", preds))
+    assert "empty.csv" in line and "empty" in line
+    (tmp_path / "nolabels.csv").write_text("image,xmin,ymin,xmax,ymax,objectness\n")
+    line = one_line_error(*cli("eval", "--labels", tmp_path / "nolabels.csv", "--predictions", preds))
+    assert "nolabels.csv" in line and "no rows" in line
+    (tmp_path / "badlab.csv").write_text("image,xmin,ymin,xmax,ymax,objectness\na.png,5,0,1,1,1\n")
+    line = one_line_error(*cli("eval", "--labels", tmp_path / "badlab.csv", "--predictions", preds))
+    assert "badlab.csv" in line and "row 2" in line
+    line = one_line_error(*cli("eval", "--labels", labels, "--predictions", tmp_path / "missing.csv"))
+    assert "missing.csv" in line and "not found" in line
+    (tmp_path / "frames.csv").write_text("frame,timestamp,altitude_m\n000000,0,1\n")
+    line = one_line_error(*cli("eval", "--labels", labels, "--predictions", preds, "--altitude",
+                               tmp_path / "frames.csv"))
+    assert "frames.csv" in line and "'000001'" in line
+
+
+def test_bad_coco_inputs(cli, tmp_path):
+    gt = tmp_path / "gt.json"
+    gt.write_text(json.dumps({"images": [{"id": 1}], "categories": [{"id": 1}], "annotations": []}))
+    dt = tmp_path / "dt.json"
+    dt.write_text(json.dumps([{"image_id": 2, "category_id": 1, "bbox": [0, 0, 1, 1], "score": 0.5}]))
+    line = one_line_error(*cli("eval", "--coco-gt", gt, "--coco-dt", dt, "--json"))
+    assert "dt.json" in line and "image_id 2" in line
+    dt.write_text("[{")
+    line = one_line_error(*cli("eval", "--coco-gt", gt, "--coco-dt", dt))
+    assert "dt.json" in line and "not valid JSON" in line
+
+
+@pytest.mark.parametrize("args", [
+    [],
+    ["--labels", "l.csv"],
+    ["--coco-gt", "g.json"],
+    ["--labels", "l.csv", "--predictions", "p.csv", "--coco-gt", "g.json", "--coco-dt", "d.json"],
+    ["--labels", "l.csv", "--predictions", "p.csv", "--split", "holdout"],
+    ["--coco-gt", "g.json", "--coco-dt", "d.json", "--split", "test"],
+    ["--labels", "l.csv", "--predictions", "p.csv", "--bands", "0,1"],
+    ["--labels", "l.csv", "--predictions", "p.csv", "--conf", "2"],
+])
+def test_usage_errors(cli, args):
+    one_line_error(*cli("eval", *args), expected_code=2)
+
+
+def test_help_has_examples(cli):
+    code, out, _ = cli("eval", "--help")
+    assert code == 0 and "Examples" in out and "--coco-gt" in out
