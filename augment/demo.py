@@ -24,7 +24,7 @@ def demo_image(rng: np.random.Generator, size: int = 160, positive: bool = True
     """One ``(size, size, 3)`` uint8 image (visual, thermal, lidar) and its marker box (or None)."""
     s = size
     ground = smooth_noise(s, s, rng)
-    visual = (60 + 110 * ground + rng.normal(0, 6, (s, s))).clip(0, 255).astype(np.uint8)
+    visual = (60 + 110 * ground + rng.normal(0, 2, (s, s))).clip(0, 255).astype(np.uint8)
     thermal = (70 + 40 * smooth_noise(s, s, rng)).astype(np.uint8)
     lidar = np.zeros((s, s), np.uint8)
     rows = np.arange(int(rng.integers(0, 4)), s, 4)

@@ -21,6 +21,7 @@ from artuga.io import atomic_path
 
 HEADER = 30
 LEFT = 64
+MIN_CELL = 96
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
@@ -47,9 +48,14 @@ def _label(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.38
 
 
 def render_preview(image: np.ndarray, boxes: np.ndarray, config: AugmentConfig | None = None,
-                   channels: Sequence[str] = CHANNELS, seed: int = 0, cell: int = 160) -> np.ndarray:
-    """The preview grid as a BGR uint8 image ``(HEADER + 4*cell, LEFT + ncols*cell, 3)``."""
+                   channels: Sequence[str] = CHANNELS, seed: int = 0, cell: int | None = None) -> np.ndarray:
+    """The preview grid as a BGR uint8 image ``(HEADER + 4*cell, LEFT + ncols*cell, 3)``.
+
+    ``cell`` defaults to the image width, at least MIN_CELL (small images are
+    enlarged without interpolation).
+    """
     config = config or AugmentConfig()
+    cell = cell or max(MIN_CELL, int(image.shape[1]))
     cols = preview_columns(config)
     names = list(channels)
     grid = np.full((HEADER + 4 * cell, LEFT + len(cols) * cell, 3), 255, np.uint8)

@@ -146,8 +146,8 @@ def test_preview_grid(cli, dataset, tmp_path):
                           "--preview", grid, "--drop", "thermal,lidar")
     assert code == 0, stderr
     img = cv2.imread(str(grid))
-    # 4 rows (stack + 3 channels) of 160 px cells; 3 + 1 + 9 + 2 columns
-    assert img is not None and img.shape[0] == 30 + 4 * 160 and img.shape[1] == 64 + 15 * 160
+    # 4 rows (stack + 3 channels) of 96 px cells (64 px images enlarged); 3 + 1 + 9 + 2 columns
+    assert img is not None and img.shape[0] == 30 + 4 * 96 and img.shape[1] == 64 + 15 * 96
 
 
 def test_existing_output_needs_overwrite(cli, dataset, tmp_path):
