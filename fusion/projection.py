@@ -106,6 +106,25 @@ def distort_normalized(x: np.ndarray, y: np.ndarray,
     return xd, yd
 
 
+def max_valid_radius(dist: np.ndarray | None, r_limit: float = 20.0, samples: int = 20001) -> float:
+    """Largest normalized radius r = |(X/Z, Y/Z)| up to which the radial distortion r * radial(r) grows.
+
+    Past it a polynomial model folds back: points far outside the field of view
+    (a 360-degree LiDAR sees plenty) would land inside the image, mirrored.
+    Returns inf when the model is monotonic up to ``r_limit``.
+    """
+    d = full_dist(dist)
+    k1, k2, k3, k4, k5, k6 = d[0], d[1], d[4], d[5], d[6], d[7]
+    if not (k1 or k2 or k3 or k4 or k5 or k6):
+        return float("inf")
+    r = np.linspace(0.0, r_limit, samples)
+    r2 = r * r
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    f = r * radial
+    bad = np.flatnonzero(np.diff(f) <= 0)
+    return float("inf") if bad.size == 0 else float(r[bad[0]])
+
+
 def _pixels(x: np.ndarray, y: np.ndarray, z: np.ndarray, K: np.ndarray,
             dist: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame components (z > 0) -> pixel coordinates u, v (each (N,))."""
@@ -158,10 +177,12 @@ class Projection:
 
 
 def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarray | None, width: int,
-                  height: int, min_depth: float = MIN_DEPTH) -> Projection:
+                  height: int, min_depth: float = MIN_DEPTH, fold_cull: bool = True) -> Projection:
     """Transform LiDAR points into the camera, cull those behind it, project, keep those inside the image.
 
     xyz: (N, 3) LiDAR frame; T: (4, 4) camera <- LiDAR; K: (3, 3); dist: OpenCV coefficients.
+    fold_cull: also drop points beyond :func:`max_valid_radius`, where the distortion
+    polynomial folds back (cv2.projectPoints would draw them, mirrored, inside the image).
     Works on (3, N) component arrays so every step is a contiguous vector operation.
     """
     xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
@@ -170,7 +191,12 @@ def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarra
     cam = T[:3, :3] @ xyz.T  # (3, N), C-contiguous
     cam += T[:3, 3:4]
     front = np.flatnonzero(cam[2] > min_depth)
+    n_front = int(front.size)
     x, y, z = cam[0][front], cam[1][front], cam[2][front]
+    r_max = max_valid_radius(dist) if fold_cull else float("inf")
+    if r_max != float("inf"):
+        ok = np.flatnonzero(x * x + y * y < (r_max * r_max) * (z * z))
+        front, x, y, z = front[ok], x[ok], y[ok], z[ok]
     u, v = _pixels(x, y, z, K, dist)
     inside = np.flatnonzero((u >= 0) & (u < width) & (v >= 0) & (v < height))
     x, y, z = x[inside], y[inside], z[inside]
@@ -183,7 +209,7 @@ def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarra
     dz = z - T[2, 3]
     rng = np.sqrt(x * x + y * y + dz * dz)
     return Projection(front[inside].astype(np.int64), uv, z, rng, int(width), int(height),
-                      int(xyz.shape[0]), int(front.size))
+                      int(xyz.shape[0]), n_front)
 
 
 def pixel_index(uv: np.ndarray, width: int) -> np.ndarray:
