@@ -21,6 +21,7 @@ Conventions
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,7 +115,12 @@ def max_valid_radius(dist: np.ndarray | None, r_limit: float = 20.0, samples: in
     Returns inf when the model is monotonic up to ``r_limit``.
     """
     d = full_dist(dist)
-    k1, k2, k3, k4, k5, k6 = d[0], d[1], d[4], d[5], d[6], d[7]
+    return _max_valid_radius(tuple(float(v) for v in d[[0, 1, 4, 5, 6, 7]]), r_limit, samples)
+
+
+@functools.lru_cache(maxsize=64)
+def _max_valid_radius(radial_coefs: tuple[float, ...], r_limit: float, samples: int) -> float:
+    k1, k2, k3, k4, k5, k6 = radial_coefs
     if not (k1 or k2 or k3 or k4 or k5 or k6):
         return float("inf")
     r = np.linspace(0.0, r_limit, samples)
@@ -315,16 +321,21 @@ def densify_nearest(values: np.ndarray, depth: np.ndarray, radius: int) -> np.nd
     if not empty.any():
         return out
     h, w = values.shape
-    pad_v = np.pad(values, radius)
-    pad_d = np.pad(depth, radius, constant_values=np.inf)
-    todo = empty.copy()
+    wp = w + 2 * radius
+    pad_v = np.pad(values, radius).ravel()
+    pad_d = np.pad(depth, radius, constant_values=np.inf).ravel()
+    rows, cols = np.nonzero(empty)
+    centre = (rows + radius) * wp + (cols + radius)  # flat index in the padded arrays
+    target = nearest[rows, cols]
+    fill = np.zeros(centre.size, dtype=values.dtype)
+    todo = np.ones(centre.size, dtype=bool)
     for dy in range(-radius, radius + 1):
         for dx in range(-radius, radius + 1):
-            sv = pad_v[radius + dy: radius + dy + h, radius + dx: radius + dx + w]
-            sd = pad_d[radius + dy: radius + dy + h, radius + dx: radius + dx + w]
-            hit = todo & (sd == nearest)
-            out[hit] = sv[hit]
+            idx = centre + (dy * wp + dx)
+            hit = todo & (pad_d[idx] == target)
+            fill[hit] = pad_v[idx[hit]]
             todo &= ~hit
+    out[rows, cols] = fill
     return out
 
 
