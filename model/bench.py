@@ -60,15 +60,16 @@ def matmul_peak_gflops(n: int = 1024, runs: int = 10) -> float:
 
 
 def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: int = 16,
-                batch_runs: int = 3, onnx: bool = True, threads: int | None = None) -> dict[str, Any]:
+                batch_runs: int = 3, onnx: bool = True, threads: int | None = None,
+                warmup: int = 3) -> dict[str, Any]:
     model.eval()
     x1 = torch.rand(1, 3, size, size)
     xb = torch.rand(batch, 3, size, size)
     res: dict[str, Any] = {"parameters": count_parameters(model),
                            "gflops": round(count_gflops(model, size), 4), "input": [3, size, size]}
     with torch.inference_mode():
-        lat = _time(lambda: model(x1), 3, runs)
-        thr = _time(lambda: model(xb), 1, batch_runs)
+        lat = _time(lambda: model(x1), warmup, runs)
+        thr = _time(lambda: model(xb), min(warmup, 1), batch_runs)
     res["latency_ms"] = round(statistics.median(lat) * 1000, 3)
     res["throughput_ips"] = round(batch / statistics.median(thr), 3)
     res["achieved_gflops_per_s"] = round(res["gflops"] / statistics.median(lat), 2)
@@ -85,22 +86,25 @@ def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: i
                 opts.intra_op_num_threads = threads
             sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
             a1, ab = x1.numpy(), xb.numpy()
-            olat = _time(lambda: sess.run(None, {"images": a1}), 3, runs)
-            othr = _time(lambda: sess.run(None, {"images": ab}), 1, batch_runs)
+            olat = _time(lambda: sess.run(None, {"images": a1}), warmup, runs)
+            othr = _time(lambda: sess.run(None, {"images": ab}), min(warmup, 1), batch_runs)
         res["onnx_latency_ms"] = round(statistics.median(olat) * 1000, 3)
         res["onnx_throughput_ips"] = round(batch / statistics.median(othr), 3)
     return res
 
 
 def run_bench(preset: str = "paper", runs: int = 20, batch_runs: int = 3, onnx: bool = True,
-              config: ViTALConfig | None = None, include_baseline: bool = True) -> dict[str, Any]:
+              config: ViTALConfig | None = None, include_baseline: bool = True, warmup: int = 3,
+              baseline_onnx: bool | None = None) -> dict[str, Any]:
     """The ``artuga bench --json`` object: {"vital": {...}, "vit_b16": {...}, "machine": {...}, ...}."""
     torch.manual_seed(0)
     cfg = config or preset_config(preset)
     out: dict[str, Any] = {"preset": cfg.preset}
-    out["vital"] = bench_model("vital", ViTAL(cfg), cfg.input_size, runs, 16, batch_runs, onnx)
+    out["vital"] = bench_model("vital", ViTAL(cfg), cfg.input_size, runs, 16, batch_runs, onnx, warmup=warmup)
     if include_baseline:
-        out["vit_b16"] = bench_model("vit_b16", ViTB16(input_size=160), 160, runs, 16, batch_runs, onnx)
+        vit_onnx = onnx if baseline_onnx is None else baseline_onnx
+        out["vit_b16"] = bench_model("vit_b16", ViTB16(input_size=160), 160, runs, 16, batch_runs, vit_onnx,
+                                     warmup=warmup)
         ratio = out["vital"]["latency_ms"] / out["vit_b16"]["latency_ms"]
         out["latency_ratio_vital_over_vit_b16"] = round(ratio, 3)
     peak = matmul_peak_gflops()

@@ -23,6 +23,7 @@ def bench(
     batch_runs: int = typer.Option(3, "--batch-runs", min=1, help="Timed batch-16 runs."),
     onnx: bool = typer.Option(True, "--onnx/--no-onnx", help="Also time ONNX Runtime."),
     baseline: bool = typer.Option(True, "--baseline/--no-baseline", help="Also time ViT-B/16."),
+    warmup: int = typer.Option(3, "--warmup", min=0, help="Untimed runs before timing."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as one JSON object on stdout."),
 ) -> None:
     """Benchmark on this machine's CPU: ViTAL vs ViT-B/16, PyTorch eager and ONNX Runtime."""
@@ -30,7 +31,7 @@ def bench(
 
     if preset not in ("paper", "tiny"):
         raise UsageError(f"--preset must be paper or tiny (got {preset!r})")
-    res = run_bench(preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline)
+    res = run_bench(preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline, warmup=warmup)
     if as_json:
         emit_json(res)
         return
