@@ -9,9 +9,12 @@ Conventions
 * Distortion is OpenCV's full model (``cv2.projectPoints``): 4, 5, 8, 12 or 14
   coefficients ``k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tauX tauY]]]]``.
   Unlike ``cv2.projectPoints``, a non-zero skew ``K[0, 1]`` is applied.
-* Pixel raster: pixel (row r, column c) covers u in [c, c+1) and v in [r, r+1)
-  (the continuous coordinates of SPEC 2.3), so a point is inside a W x H image
-  when 0 <= u < W and 0 <= v < H and it falls into column floor(u), row floor(v).
+* Pixel raster: OpenCV's convention, the one ``K`` is calibrated in: the centre
+  of pixel (row r, column c) is at (u, v) = (c, r), so the pixel covers
+  u in [c - 0.5, c + 0.5). A point is inside a W x H image when
+  -0.5 <= u < W - 0.5 and -0.5 <= v < H - 0.5, and falls into column
+  floor(u + 0.5), row floor(v + 0.5). (SPEC 2.3's continuous box coordinates put
+  the centre of pixel c at c + 0.5: add 0.5 to convert.)
 * Z-buffer: every pixel keeps its nearest return (smallest camera z).
 * Rendered values: 0 means "no return"; a return is at least 1. ``depth`` is the
   camera z, ``range`` the Euclidean distance from the LiDAR origin, both scaled
@@ -204,7 +207,7 @@ def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarra
         ok = np.flatnonzero(x * x + y * y < (r_max * r_max) * (z * z))
         front, x, y, z = front[ok], x[ok], y[ok], z[ok]
     u, v = _pixels(x, y, z, K, dist)
-    inside = np.flatnonzero((u >= 0) & (u < width) & (v >= 0) & (v < height))
+    inside = np.flatnonzero((u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5))
     x, y, z = x[inside], y[inside], z[inside]
     uv = np.empty((inside.size, 2))
     uv[:, 0] = u[inside]
@@ -219,9 +222,11 @@ def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarra
 
 
 def pixel_index(uv: np.ndarray, width: int) -> np.ndarray:
-    """Flat pixel index (row * width + column) of in-image points. uv: (M, 2) -> (M,) int64."""
-    col = uv[:, 0].astype(np.int64)  # uv >= 0 here, so truncation is floor
-    row = uv[:, 1].astype(np.int64)
+    """Flat pixel index (row * width + column) of in-image points (pixel centres at integer uv).
+
+    uv: (M, 2) -> (M,) int64."""
+    col = (uv[:, 0] + 0.5).astype(np.int64)  # uv >= -0.5 here, so truncation is floor
+    row = (uv[:, 1] + 0.5).astype(np.int64)
     return row * width + col
 
 
@@ -359,7 +364,7 @@ def overlay(image: np.ndarray, proj: Projection, max_range: float | None = None,
     colours = cv2.applyColorMap(codes.reshape(-1, 1), cv2.COLORMAP_TURBO).reshape(-1, 3)
     drawn = base.copy()
     order = np.argsort(-proj.depth)
-    uv = np.floor(proj.uv[order]).astype(np.int64)
+    uv = np.floor(proj.uv[order] + 0.5).astype(np.int64)
     for (u, v), c in zip(uv, colours[order], strict=True):
         colour = (int(c[0]), int(c[1]), int(c[2]))
         cv2.circle(drawn, (int(u), int(v)), radius, colour, -1, lineType=cv2.LINE_8)

@@ -27,15 +27,21 @@ def test_kitti_matches_devkit_reference(test_data: Path, frame: str) -> None:
     h, w = cv2.imread(str(kitti / f"image_2/{frame}.png")).shape[:2]
     calib = calibration_from_kitti(kitti / f"calib/{frame}.txt", w, h)
     cloud = read_cloud(kitti / f"velodyne/{frame}.bin")
-    proj = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, calib.visual.dist, w, h)
+    # project with a one-pixel margin, then apply the reference's own field-of-view rule
+    # (0 <= u < W, 0 <= v < H, x_velo > 2 m; ours keeps -0.5 <= u < W - 0.5, pixel centres at integers)
+    proj = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, calib.visual.dist, w + 1, h + 1)
     ref = np.loadtxt(kitti / f"reference_projection_{frame}_kuixu.csv", delimiter=",", comments="#")
-    # the reference keeps x_velo > 2 m as well as the image bounds; apply the same cut to ours
-    sel = cloud.xyz[proj.index, 0] > 2.0
+    u, v = proj.uv[:, 0], proj.uv[:, 1]
+    sel = (cloud.xyz[proj.index, 0] > 2.0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
     np.testing.assert_array_equal(proj.index[sel], ref[:, 0].astype(np.int64))  # same point set
     assert np.abs(proj.uv[sel] - ref[:, 1:3]).max() < 1e-3
     # ref depth is the rectified z; ours is the camera-2 z = rectified z + t_z (P2[2,3], folded in)
     t_z = float(np.loadtxt(kitti / f"calib/{frame}.txt", max_rows=3, usecols=range(1, 13), dtype=str)[2][11])
     np.testing.assert_allclose(proj.depth[sel], ref[:, 3] + t_z, atol=1e-5)
+    # the image itself keeps exactly the points whose pixel centre rule puts them inside
+    inside = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, None, w, h)
+    keep = (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
+    np.testing.assert_array_equal(inside.index, proj.index[keep])
 
 
 def _random_rig(rng: np.random.Generator, ncoef: int) -> tuple[np.ndarray, np.ndarray]:
@@ -67,8 +73,8 @@ def test_random_rigs_match_cv2_project_points(ncoef: int) -> None:
         proj = pj.project_cloud(xyz, T, K, dist, 1000, 800)
         ref_all, _ = cv2.projectPoints(xyz, rvec, tvec, K, dist)
         ref_all = ref_all.reshape(-1, 2)
-        inside = front & (ref_all[:, 0] >= 0) & (ref_all[:, 0] < 1000) & (ref_all[:, 1] >= 0) \
-            & (ref_all[:, 1] < 800)
+        inside = front & (ref_all[:, 0] >= -0.5) & (ref_all[:, 0] < 999.5) & (ref_all[:, 1] >= -0.5) \
+            & (ref_all[:, 1] < 799.5)
         # where the polynomial folds back, cv2 draws far off-axis points mirrored into the image; we cull them
         r_max = pj.max_valid_radius(dist)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -125,17 +131,17 @@ def test_points_behind_the_camera_are_never_drawn() -> None:
 def test_zbuffer_keeps_nearest_return_per_pixel() -> None:
     rng = np.random.default_rng(7)
     m = 20000
-    uv = rng.uniform(0, [40, 30], (m, 2))  # many collisions in a 40x30 image
+    uv = rng.uniform(-0.5, [39.5, 29.5], (m, 2))  # many collisions in a 40x30 image
     depth = rng.uniform(1, 50, m)
     pix, win = pj.zbuffer(uv, depth, 40, 30)
     assert np.unique(pix).size == pix.size
-    flat = (uv[:, 1].astype(int) * 40 + uv[:, 0].astype(int))
+    flat = np.floor(uv[:, 1] + 0.5).astype(int) * 40 + np.floor(uv[:, 0] + 0.5).astype(int)
     for p, w in zip(pix[:200], win[:200], strict=True):
         same = np.flatnonzero(flat == p)
         assert depth[w] == depth[same].min()
     assert set(pix.tolist()) == set(flat.tolist())
     # exact ties: one winner per pixel
-    pix, win = pj.zbuffer(np.array([[1.2, 1.5], [1.7, 1.1], [3.0, 0.0]]), np.array([2.0, 2.0, 1.0]), 5, 5)
+    pix, win = pj.zbuffer(np.array([[1.2, 1.4], [1.4, 1.1], [3.0, 0.0]]), np.array([2.0, 2.0, 1.0]), 5, 5)
     assert sorted(pix.tolist()) == [3, 6]
 
 
@@ -146,11 +152,11 @@ def test_render_intensity_nearest_wins_and_encodings() -> None:
     proj = pj.project_cloud(xyz, np.eye(4), K, None, 100, 100)
     img = pj.render(proj, "intensity", inten, bits=8)
     assert img.dtype == np.uint8 and img[50, 50] == round(0.2 * 255)
-    assert img[52, 55] == round(0.5 * 255) and np.count_nonzero(img) == 2
+    assert img[53, 55] == round(0.5 * 255) and np.count_nonzero(img) == 2
     depth16 = pj.render(proj, "depth", bits=16, max_range=80)
     assert depth16.dtype == np.uint16 and depth16[50, 50] == round(5 / 80 * 65535)
     rng16 = pj.render(proj, "range", bits=16, max_range=40)
-    assert rng16[52, 55] == round(np.linalg.norm(xyz[2]) / 40 * 65535)
+    assert rng16[53, 55] == round(np.linalg.norm(xyz[2]) / 40 * 65535)
     # zero intensity still marks a return (code 1), zero means "no return"
     img = pj.render(proj, "intensity", np.zeros(3))
     assert img[50, 50] == 1
@@ -236,7 +242,12 @@ def test_cli_kitti_points_csv_matches_reference(cli, test_data: Path, tmp_path: 
     rows = np.loadtxt(pts, delimiter=",", skiprows=1)
     ref = np.loadtxt(kitti / "reference_projection_000000_kuixu.csv", delimiter=",", comments="#")
     cloud = read_cloud(kitti / "velodyne/000000.bin")
-    sel = cloud.xyz[rows[:, 0].astype(int), 0] > 2
+    sel = (cloud.xyz[rows[:, 0].astype(int), 0] > 2) & (rows[:, 1] >= 0) & (rows[:, 2] >= 0)
+    # the reference also keeps W - 0.5 <= u < W (outside our raster); everything else is identical
+    assert set(ref[:, 0].astype(int)) - set(rows[sel, 0].astype(int)) <= set(
+        ref[(ref[:, 1] >= 1223.5) | (ref[:, 2] >= 369.5), 0].astype(int))
+    common = np.isin(ref[:, 0], rows[sel, 0])
+    ref = ref[common]
     np.testing.assert_array_equal(rows[sel, 0], ref[:, 0])
     assert np.abs(rows[sel, 1:3] - ref[:, 1:3]).max() < 1e-3
 
