@@ -39,7 +39,7 @@ from artuga.io import atomic_dir
 
 # The paper grows 914 images to 6,890 (about 7.54x); ``copies=None`` matches that ratio.
 PAPER_GROWTH = 6890 / 914
-PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 3]
+PNG_PARAMS: list[int] = []  # OpenCV's default PNG settings: the fastest here, and as small as level 3
 
 Progress = Callable[[Iterable[Any], int], Iterator[Any]]
 

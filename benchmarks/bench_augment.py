@@ -126,7 +126,7 @@ def albu_folder(data: Path, out: Path, copies: int) -> None:
         for k in range(1, copies + 1):
             res = pipe(image=img, bboxes=boxes, labels=[1] * len(boxes))
             name = rec["image"].replace(".png", f"_aug{k}.png")
-            ok, buf = cv2.imencode(".png", res["image"], [cv2.IMWRITE_PNG_COMPRESSION, 3])
+            ok, buf = cv2.imencode(".png", res["image"])
             (out / name).write_bytes(buf.tobytes())
             b = np.asarray(res["bboxes"], dtype=float).reshape(-1, 4)
             b = b[0] if len(b) else [np.nan] * 4
