@@ -72,6 +72,8 @@ def prepare_output_dir(out: str | Path, overwrite: bool) -> Path:
     probe = parent
     while not probe.exists():
         probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError("is not a folder, so the output cannot be created under it", probe)
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError("folder is not writable", probe)
     return out

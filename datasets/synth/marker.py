@@ -8,8 +8,9 @@ Layout (pad coordinates in metres, origin at the pad centre, x east, y north):
   OUTER_ID, BIG_SIZE wide); its centre cell is white and carries the inner
   marker (id INNER_ID) so that the pattern stays detectable from 8 m down to
   below 1 m;
-- a retro-reflective ring between the white field and the pad edge (high LiDAR
-  intensity);
+- retro-reflective parts (high LiDAR intensity): the white field is printed on white
+  retro-reflective sheeting, and a grey retro-reflective ring runs between the white
+  field and the pad edge, so the pattern itself shows in the LiDAR intensity;
 - five heated elements: one in each corner of the ring and one in the middle of
   the +x edge (the asymmetric one gives the orientation in thermal).
 """
@@ -35,7 +36,7 @@ TEXTURE_PX = 2048
 
 # albedo (visual reflectance, 0..1), LiDAR reflectivity (0..1 Lambertian, > 1 retro-reflective)
 ALBEDO_PAD, ALBEDO_WHITE, ALBEDO_BLACK, ALBEDO_HEATER = 0.16, 0.86, 0.045, 0.35
-REFL_PAD, REFL_WHITE, REFL_BLACK, REFL_RING, REFL_HEATER = 0.10, 0.80, 0.05, 2.2, 0.30
+REFL_PAD, REFL_WHITE, REFL_BLACK, REFL_RING, REFL_HEATER = 0.10, 1.6, 0.05, 2.4, 0.30
 
 
 def heater_centres() -> np.ndarray:
