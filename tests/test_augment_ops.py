@@ -27,6 +27,8 @@ from artuga.augment.demo import demo_image
 from artuga.augment.fog import optical_depth, smooth_noise
 from artuga.augment.ranges import parse_modalities, parse_percent_range, parse_probability
 from artuga.errors import UsageError
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def _image(h: int = 120, w: int = 160, seed: int = 0) -> np.ndarray:
@@ -64,6 +66,21 @@ def test_flipped_boxes_exact_continuous_coordinates():
     area = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
     f = flip_boxes(b, 120, 0)
     np.testing.assert_allclose((f[:, 2] - f[:, 0]) * (f[:, 3] - f[:, 1]), area)
+
+
+@settings(max_examples=200, deadline=None)
+@given(w=st.integers(1, 400), h=st.integers(1, 400), data=st.data())
+def test_flip_boxes_property(w, h, data):
+    x = sorted(data.draw(st.floats(0, w, allow_nan=False), label="x") for _ in range(2))
+    y = sorted(data.draw(st.floats(0, h, allow_nan=False), label="y") for _ in range(2))
+    b = np.array([[x[0], y[0], x[1], y[1]]])
+    for axis, size in ((1, w), (0, h)):
+        f = flip_boxes(b, size, axis)
+        assert (f[:, 0] <= f[:, 2]).all() and (f[:, 1] <= f[:, 3]).all()
+        assert f.min() >= 0 and f[:, [0, 2]].max() <= w and f[:, [1, 3]].max() <= h
+        np.testing.assert_allclose((f[:, 2] - f[:, 0]) * (f[:, 3] - f[:, 1]),
+                                   (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(flip_boxes(f, size, axis), b, atol=1e-9)
 
 
 @pytest.mark.parametrize("which", ["h", "v"])

@@ -106,6 +106,10 @@ def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> 
 
     info_ = read_dataset_info(data)
     df = read_labels(data / LABELS, data)
+    if len(df) == 0:
+        from artuga.errors import DataError
+
+        raise DataError("no images to preview", data / LABELS)
     pos = df[(df["objectness"] == 1) & (df["split"] == "train")]
     row = (pos if len(pos) else df).iloc[0]
     _, image = read_image(resolve_image(data, row["image"]))
