@@ -8,19 +8,83 @@ float xyxy pixels of the image (continuous coordinates). ``artuga predict`` and
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+from artuga.datasets.csvfast import is_na, read_table, to_float
 from artuga.errors import DataError
 from artuga.io import atomic_path
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
 PREDICTION_COLUMNS = ["image", "score", *BOX_COLUMNS]
 
 
+@dataclass
+class PredictionArrays:
+    """image: (D,) str; score: (D,) float64; boxes: (D, 4) float64 xyxy; file row order."""
+
+    image: np.ndarray
+    score: np.ndarray
+    boxes: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.image)
+
+    def subset(self, mask: np.ndarray) -> PredictionArrays:
+        return PredictionArrays(self.image[mask], self.score[mask], self.boxes[mask])
+
+
 def _first(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
+
+
+def read_prediction_arrays(path: str | Path, known_images: Iterable[str] | np.ndarray | None = None
+                           ) -> PredictionArrays:
+    """Read and validate predictions.csv into arrays (no pandas); see :func:`read_predictions`."""
+    path = Path(path)
+    header, t = read_table(path, f"file is empty (need the header {','.join(PREDICTION_COLUMNS)})")
+    missing = [c for c in PREDICTION_COLUMNS if c not in header]
+    if missing:
+        raise DataError(f"missing columns {missing} (need {','.join(PREDICTION_COLUMNS)})", path)
+    image = t["image"]
+    empty = is_na(image)
+    if empty.any():
+        raise DataError(f"row {_first(empty) + 2}: image is empty", path)
+    cols = {}
+    for col in ["score", *BOX_COLUMNS]:
+        v, _ = to_float(t[col])
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = _first(bad)
+            raw = str(t[col][i])
+            shown = "empty" if raw.strip() == "" else repr(raw)
+            raise DataError(f"row {i + 2}: {col} must be a finite number (got {shown})", path)
+        cols[col] = v
+    score = cols["score"]
+    bad = (score < 0) | (score > 1)
+    if bad.any():
+        i = _first(bad)
+        raise DataError(f"row {i + 2}: score must be in [0, 1] (got {float(score[i])!r})", path)
+    b = np.stack([cols[c] for c in BOX_COLUMNS], axis=1) if len(score) else np.zeros((0, 4))
+    for lo, hi, name in ((0, 2, "xmin > xmax"), (1, 3, "ymin > ymax")):
+        bad = b[:, lo] > b[:, hi]
+        if bad.any():
+            i = _first(bad)
+            raise DataError(f"row {i + 2}: {name} ({float(b[i, lo])!r} > {float(b[i, hi])!r})", path)
+    if known_images is not None and len(image):
+        known = np.unique(np.asarray(list(known_images) if not isinstance(known_images, np.ndarray)
+                                     else known_images, dtype=str))
+        pos = np.minimum(np.searchsorted(known, image), max(len(known) - 1, 0))
+        unknown = (known[pos] != image) if len(known) else np.ones(len(image), dtype=bool)
+        if unknown.any():
+            i = _first(unknown)
+            raise DataError(f"row {i + 2}: image {str(image[i])!r} is not in the labels", path)
+    return PredictionArrays(image=image.astype(str), score=score, boxes=b)
 
 
 def read_predictions(path: str | Path, known_images: Iterable[str] | None = None) -> pd.DataFrame:
@@ -33,50 +97,13 @@ def read_predictions(path: str | Path, known_images: Iterable[str] | None = None
     [0, 1], ``xmin > xmax`` or ``ymin > ymax``, and (with ``known_images``) an
     image the labels do not list. A file with only the header holds zero predictions.
     """
-    path = Path(path)
-    try:
-        df = pd.read_csv(path, dtype={"image": str}, keep_default_na=True)
-    except FileNotFoundError as exc:
-        raise DataError("file not found", path) from exc
-    except IsADirectoryError as exc:
-        raise DataError("is a folder, not a predictions CSV", path) from exc
-    except pd.errors.EmptyDataError as exc:
-        raise DataError(f"file is empty (need the header {','.join(PREDICTION_COLUMNS)})", path) from exc
-    except (OSError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path) from exc
-    missing = [c for c in PREDICTION_COLUMNS if c not in df.columns]
-    if missing:
-        raise DataError(f"missing columns {missing} (need {','.join(PREDICTION_COLUMNS)})", path)
-    if df["image"].isna().any():
-        raise DataError(f"row {_first(df['image'].isna().to_numpy()) + 2}: image is empty", path)
-    for col in ["score", *BOX_COLUMNS]:
-        raw = df[col]
-        values = pd.to_numeric(raw, errors="coerce").astype(float)
-        bad = ~np.isfinite(values.to_numpy())
-        if bad.any():
-            i = _first(bad)
-            shown = "empty" if pd.isna(raw.iloc[i]) else repr(str(raw.iloc[i]))
-            raise DataError(f"row {i + 2}: {col} must be a finite number (got {shown})", path)
-        df[col] = values
-    score = df["score"].to_numpy()
-    bad = (score < 0) | (score > 1)
-    if bad.any():
-        i = _first(bad)
-        raise DataError(f"row {i + 2}: score must be in [0, 1] (got {float(score[i])!r})", path)
-    b = df[BOX_COLUMNS].to_numpy()
-    for lo, hi, name in ((0, 2, "xmin > xmax"), (1, 3, "ymin > ymax")):
-        bad = b[:, lo] > b[:, hi]
-        if bad.any():
-            i = _first(bad)
-            raise DataError(f"row {i + 2}: {name} ({float(b[i, lo])!r} > {float(b[i, hi])!r})", path)
-    df["image"] = df["image"].astype(str)
-    if known_images is not None:
-        known = pd.Index(pd.unique(pd.Series(list(known_images), dtype=str)))
-        unknown = known.get_indexer(df["image"].to_numpy()) < 0
-        if unknown.any():
-            i = _first(unknown)
-            raise DataError(f"row {i + 2}: image {df['image'].iloc[i]!r} is not in the labels", path)
-    return df[PREDICTION_COLUMNS].reset_index(drop=True)
+    import pandas as pd
+
+    a = read_prediction_arrays(path, known_images)
+    df = pd.DataFrame({"image": a.image.astype(object), "score": a.score})
+    for j, c in enumerate(BOX_COLUMNS):
+        df[c] = a.boxes[:, j]
+    return df
 
 
 def write_predictions(path: str | Path, df: pd.DataFrame) -> None:

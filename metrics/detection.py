@@ -27,13 +27,15 @@ Definitions (tau = ``conf``):
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 from artuga.errors import DataError
 from artuga.metrics.boxes import coco_pair_iou, xyxy_to_xywh
 from artuga.metrics.coco import greedy_match, single_class_ap
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
 #: Keys SPEC section 3 fixes for ``artuga eval --json`` (evaluate() returns more).
@@ -57,29 +59,45 @@ def _weighted(wa: float, a: float, b: float) -> float:
 class Prepared:
     """Labels and predictions as index arrays (images numbered in labels order).
 
-    n_images: I; pos_image: (I,) bool; gt_image: (G,) int; gt_xywh: (G, 4);
-    dt_image: (D,) int; dt_score: (D,); dt_xywh: (D, 4) (predictions row order).
+    n_images: I; images: (I,) names; pos_image: (I,) bool; gt_image: (G,) int;
+    gt_xywh: (G, 4); dt_image: (D,) int; dt_score: (D,); dt_xywh: (D, 4) (row order).
     """
 
-    def __init__(self, labels: pd.DataFrame, predictions: pd.DataFrame) -> None:
-        names = pd.unique(labels["image"].astype(str))
-        self.images = np.asarray(names)
-        self.n_images = len(names)
-        index = pd.Index(names)
-        obj = labels["objectness"].to_numpy(dtype=float)
-        lbox = labels[BOX_COLUMNS].to_numpy(dtype=np.float64)
+    def __init__(self, label_image: np.ndarray, label_boxes: np.ndarray, objectness: np.ndarray,
+                 pred_image: np.ndarray, pred_score: np.ndarray, pred_boxes: np.ndarray) -> None:
+        label_image = np.asarray(label_image).astype(str)
+        pred_image = np.asarray(pred_image).astype(str)
+        uniq, first, inv = np.unique(label_image, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")  # first-appearance order
+        rank = np.empty(len(uniq), dtype=np.int64)
+        rank[order] = np.arange(len(uniq))
+        self.images = uniq[order]
+        self.n_images = len(uniq)
+        obj = np.asarray(objectness, dtype=float)
+        lbox = np.asarray(label_boxes, dtype=np.float64).reshape(-1, 4)
         pos_rows = (obj == 1) & np.isfinite(lbox).all(axis=1)
-        self.gt_image = index.get_indexer(labels["image"].astype(str).to_numpy()[pos_rows]).astype(np.int64)
+        self.gt_image = rank[inv.reshape(-1)[pos_rows]]
         self.gt_xywh = xyxy_to_xywh(lbox[pos_rows])
         self.pos_image = np.zeros(self.n_images, dtype=bool)
         self.pos_image[self.gt_image] = True
-        self.dt_image = index.get_indexer(predictions["image"].astype(str).to_numpy()).astype(np.int64)
-        if (self.dt_image < 0).any():
-            i = int(np.flatnonzero(self.dt_image < 0)[0])
-            raise DataError(f"prediction row {i + 2}: image {predictions['image'].iloc[i]!r} "
-                            "is not in the labels")
-        self.dt_score = predictions["score"].to_numpy(dtype=np.float64)
-        self.dt_xywh = xyxy_to_xywh(predictions[BOX_COLUMNS].to_numpy(dtype=np.float64))
+        if len(pred_image):
+            where = np.minimum(np.searchsorted(uniq, pred_image), max(len(uniq) - 1, 0))
+            known = (uniq[where] == pred_image) if len(uniq) else np.zeros(len(pred_image), dtype=bool)
+            if not known.all():
+                i = int(np.flatnonzero(~known)[0])
+                raise DataError(f"prediction row {i + 2}: image {str(pred_image[i])!r} is not in the labels")
+            self.dt_image = rank[where]
+        else:
+            self.dt_image = np.zeros(0, dtype=np.int64)
+        self.dt_score = np.asarray(pred_score, dtype=np.float64)
+        self.dt_xywh = xyxy_to_xywh(np.asarray(pred_boxes, dtype=np.float64).reshape(-1, 4))
+
+    @classmethod
+    def from_frames(cls, labels: pd.DataFrame, predictions: pd.DataFrame) -> Prepared:
+        return cls(labels["image"].astype(str).to_numpy(), labels[BOX_COLUMNS].to_numpy(dtype=np.float64),
+                   labels["objectness"].to_numpy(dtype=float), predictions["image"].astype(str).to_numpy(),
+                   predictions["score"].to_numpy(dtype=np.float64),
+                   predictions[BOX_COLUMNS].to_numpy(dtype=np.float64))
 
 
 def best_scores(n_images: int, dt_image: np.ndarray, dt_score: np.ndarray) -> np.ndarray:
@@ -145,7 +163,21 @@ def evaluate(labels: pd.DataFrame, predictions: pd.DataFrame, conf: float = 0.5,
     n_predictions, tp, fp, fn, conf, iou. Raises DataError when a prediction names
     an image the labels do not have.
     """
-    prep = Prepared(labels, predictions)
+    return evaluate_prepared(Prepared.from_frames(labels, predictions), conf, iou, alpha, w)
+
+
+def evaluate_arrays(label_image: np.ndarray, label_boxes: np.ndarray, objectness: np.ndarray,
+                    pred_image: np.ndarray, pred_score: np.ndarray, pred_boxes: np.ndarray,
+                    conf: float = 0.5, iou: float = 0.5, alpha: float = 0.5, w: float = 0.5) -> dict[str, Any]:
+    """:func:`evaluate` on arrays: label_image (N,), label_boxes (N, 4) xyxy (NaN for
+    negatives), objectness (N,); pred_image (D,), pred_score (D,), pred_boxes (D, 4)."""
+    prep = Prepared(label_image, label_boxes, objectness, pred_image, pred_score, pred_boxes)
+    return evaluate_prepared(prep, conf, iou, alpha, w)
+
+
+def evaluate_prepared(prep: Prepared, conf: float = 0.5, iou: float = 0.5, alpha: float = 0.5,
+                      w: float = 0.5) -> dict[str, Any]:
+    """:func:`evaluate` on a :class:`Prepared` pair."""
     n_pos = int(prep.pos_image.sum())
     n_neg = prep.n_images - n_pos
     best = best_scores(prep.n_images, prep.dt_image, prep.dt_score)

@@ -203,3 +203,59 @@ def test_usage_errors(cli, args):
 def test_help_has_examples(cli):
     code, out, _ = cli("eval", "--help")
     assert code == 0 and "Examples" in out and "--coco-gt" in out
+
+
+# ------------------------------------------------- pandas-free readers agree with the pandas ones
+
+LABEL_CASES = [
+    LABELS,
+    "image,xmin,ymin,xmax,ymax,objectness\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\n\nb.png,NaN,,,,0\n",
+    "image,xmin,ymin,xmax,ymax,objectness,source,ops\na.png,1,2,3,4,1,x/0001.png,hflip\nb.png,,,,,0,,\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,abc,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,2\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,5,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,0\n",
+    "image,xmin,ymin,xmax,ymax,objectness\n,1,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\na.png,1,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\n../a.png,1,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\n/abs/a.png,1,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness,split\na.png,1,2,3,4,1,holdout\n",
+    "image,xmin,ymin,xmax,objectness\na.png,1,2,3,1\n",
+    "",
+]
+
+
+@pytest.mark.parametrize("body", LABEL_CASES)
+def test_label_arrays_match_read_labels(tmp_path, body):
+    from artuga.datasets.fused import read_labels
+    from artuga.datasets.labels_arrays import read_label_arrays
+    from artuga.errors import DataError
+
+    path = tmp_path / "labels.csv"
+    path.write_text(body)
+    try:
+        ref = read_labels(path)
+    except DataError as exc:
+        with pytest.raises(DataError) as ours:
+            read_label_arrays(path)
+        assert str(ours.value) == str(exc)
+        return
+    arr = read_label_arrays(path)
+    assert arr.image.tolist() == ref["image"].tolist()
+    np.testing.assert_array_equal(arr.boxes, ref[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=float))
+    assert arr.objectness.tolist() == ref["objectness"].tolist()
+    assert arr.split.tolist() == ref["split"].tolist()
+
+
+def test_read_predictions_dataframe(tmp_path):
+    from artuga.datasets.predictions import read_predictions, write_predictions
+
+    (tmp_path / "p.csv").write_text(PREDICTIONS)
+    df = read_predictions(tmp_path / "p.csv", known_images=[f"images/00000{i}.png" for i in range(5)])
+    assert list(df.columns) == ["image", "score", "xmin", "ymin", "xmax", "ymax"]
+    assert len(df) == 5 and df["score"].dtype == float and df["image"].iloc[1] == "images/000001.png"
+    write_predictions(tmp_path / "q.csv", df)
+    again = read_predictions(tmp_path / "q.csv")
+    np.testing.assert_allclose(again[["score", "xmin", "ymax"]].to_numpy(), df[["score", "xmin", "ymax"]].to_numpy())

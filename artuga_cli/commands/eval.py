@@ -23,6 +23,8 @@ from artuga.errors import DataError, UsageError
 
 if TYPE_CHECKING:
     import pandas as pd
+    from artuga.datasets.labels_arrays import LabelArrays
+    from artuga.datasets.predictions import PredictionArrays
 
 EXAMPLES = """
 Examples:
@@ -74,6 +76,17 @@ def metrics_row(labels: pd.DataFrame, predictions: pd.DataFrame, settings: EvalS
 
     result = evaluate(labels, predictions, conf=settings.conf, iou=settings.iou, alpha=settings.alpha,
                       w=settings.w)
+    return result if condition is None else {"condition": condition, **result}
+
+
+def metrics_row_arrays(labels: LabelArrays, predictions: PredictionArrays, settings: EvalSettings,
+                       condition: str | None = None) -> dict[str, Any]:
+    """:func:`metrics_row` on the pandas-free arrays of ``read_label_arrays`` / ``read_prediction_arrays``."""
+    from artuga.metrics import evaluate_arrays
+
+    result = evaluate_arrays(labels.image, labels.boxes, labels.objectness, predictions.image, predictions.score,
+                             predictions.boxes, conf=settings.conf, iou=settings.iou, alpha=settings.alpha,
+                             w=settings.w)
     return result if condition is None else {"condition": condition, **result}
 
 
@@ -135,7 +148,7 @@ def _parse_bands(text: str | None, altitudes: Any) -> list[float]:
     return [float(e) for e in edges]
 
 
-def altitude_rows(labels: pd.DataFrame, predictions: pd.DataFrame, frames_csv: Path, bands: str | None,
+def altitude_rows(labels: LabelArrays, predictions: PredictionArrays, frames_csv: Path, bands: str | None,
                   settings: EvalSettings) -> list[dict[str, Any]]:
     """One metrics row per altitude band (``[lo, hi)``, last band closed).
 
@@ -143,23 +156,19 @@ def altitude_rows(labels: pd.DataFrame, predictions: pd.DataFrame, frames_csv: P
     ``image``; its altitude is ``altitude_m`` of that frame in frames.csv.
     """
     import numpy as np
-    import pandas as pd
+    from artuga.datasets.csvfast import read_table, to_float
 
-    try:
-        frames = pd.read_csv(frames_csv, dtype={"frame": str})
-    except FileNotFoundError as exc:
-        raise DataError("file not found", frames_csv) from exc
-    except (pd.errors.EmptyDataError, pd.errors.ParserError, OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read frames CSV ({str(exc).splitlines()[0] if str(exc) else 'empty'})",
-                        frames_csv) from exc
+    header, t = read_table(frames_csv)
     for col in ("frame", "altitude_m"):
-        if col not in frames.columns:
+        if col not in header:
             raise DataError(f"missing column {col!r} (need frame,timestamp,altitude_m)", frames_csv)
-    alt = pd.to_numeric(frames["altitude_m"], errors="coerce")
-    by_frame = dict(zip(frames["frame"].astype(str), alt, strict=True))
-    src = labels["source"] if "source" in labels.columns else labels["image"]
-    src = src.where(src.notna() & (src.astype(str) != ""), labels["image"]).astype(str)
-    stems = [Path(s.replace("\\", "/")).stem for s in src]
+    alt, bad = to_float(t["altitude_m"])
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise DataError(f"row {i + 2}: altitude_m is not a number ({str(t['altitude_m'][i])!r})", frames_csv)
+    by_frame = dict(zip(t["frame"].tolist(), alt.tolist(), strict=True))
+    src = labels.image if labels.source is None else np.where(labels.source != "", labels.source, labels.image)
+    stems = [Path(s.replace("\\", "/")).stem for s in src.tolist()]
     missing = [s for s in stems if s not in by_frame]
     if missing:
         raise DataError(f"frame {missing[0]!r} (from labels) is not in frames.csv; "
@@ -172,29 +181,30 @@ def altitude_rows(labels: pd.DataFrame, predictions: pd.DataFrame, frames_csv: P
         inside = (image_alt >= lo) & ((image_alt <= hi) if last else (image_alt < hi))
         if not inside.any():
             continue
-        sub = labels[inside]
-        keep = predictions["image"].isin(set(sub["image"]))
-        rows.append(metrics_row(sub, predictions[keep], settings,
-                                condition=f"{lo:g}-{hi:g} m"))
+        sub = labels.subset(inside)
+        keep = np.isin(predictions.image, sub.image)
+        rows.append(metrics_row_arrays(sub, predictions.subset(keep), settings, condition=f"{lo:g}-{hi:g} m"))
     return rows
 
 
 def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings, split: str | None,
                 altitude: Path | None, bands: str | None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The ``--labels/--predictions`` mode: (overall row, per-altitude rows)."""
-    from artuga.datasets.fused import read_labels
-    from artuga.datasets.predictions import read_predictions
+    """The ``--labels/--predictions`` mode: (overall row, per-altitude rows). Reads both files
+    without pandas (its import costs more than evaluating 10,000 images)."""
+    import numpy as np
+    from artuga.datasets.labels_arrays import read_label_arrays
+    from artuga.datasets.predictions import read_prediction_arrays
 
-    labels = read_labels(labels_csv)
+    labels = read_label_arrays(labels_csv)
     if len(labels) == 0:
         raise DataError("has no rows (nothing to evaluate)", labels_csv)
-    predictions = read_predictions(predictions_csv, known_images=labels["image"])
+    predictions = read_prediction_arrays(predictions_csv, known_images=labels.image)
     if split is not None:
-        labels = labels[labels["split"] == split]
+        labels = labels.subset(labels.split == split)
         if len(labels) == 0:
             raise DataError(f"no image has split {split!r}", labels_csv)
-        predictions = predictions[predictions["image"].isin(set(labels["image"]))]
-    overall = metrics_row(labels, predictions, settings)
+        predictions = predictions.subset(np.isin(predictions.image, labels.image))
+    overall = metrics_row_arrays(labels, predictions, settings)
     rows = altitude_rows(labels, predictions, altitude, bands, settings) if altitude is not None else []
     return overall, rows
 
