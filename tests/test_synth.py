@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 import pandas as pd
 import pytest
-
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS
 from artuga.datasets.synth.generate import SynthConfig, generate_capture
 from artuga.fusion.calibration import load_calibration
