@@ -327,7 +327,7 @@ def _summarize(precision: np.ndarray, recall: np.ndarray, p: CocoParams, max_det
     ])
 
 
-def single_class_ap(
+def single_class_precision(
     gt_image: np.ndarray,
     gt_xywh: np.ndarray,
     dt_image: np.ndarray,
@@ -335,13 +335,12 @@ def single_class_ap(
     dt_score: np.ndarray,
     n_images: int,
     max_det: int = 100,
-) -> tuple[float, float]:
-    """(AP50, AP50:95) for one category, area 'all', ``maxDets = max_det``.
+) -> np.ndarray:
+    """COCO's interpolated precision (T=10 IoU thresholds, R=101 recall points) -> (T, R).
 
-    gt_image: (G,) image index in [0, n_images); gt_xywh: (G, 4) (area = w*h, no crowd);
-    dt_image: (D,); dt_xywh: (D, 4); dt_score: (D,). Equals pycocotools' ``stats[1]``
-    and ``stats[0]`` for the same boxes with image ids numbered in index order and
-    detections in row order. -1 when there is no ground truth (as COCO).
+    One category, area 'all', ``maxDets = max_det``. gt_image: (G,) image index in
+    [0, n_images); gt_xywh: (G, 4) (area = w*h, no crowd); dt_image: (D,);
+    dt_xywh: (D, 4); dt_score: (D,). All -1 when there is no ground truth.
     """
     gt_xywh = np.asarray(gt_xywh, dtype=np.float64).reshape(-1, 4)
     gt = CocoGroundTruth(
@@ -354,13 +353,35 @@ def single_class_ap(
                         bbox=np.asarray(dt_xywh, dtype=np.float64).reshape(-1, 4),
                         score=np.asarray(dt_score, dtype=np.float64))
     params = CocoParams(max_dets=[max_det], area_rng=[(0.0, 1e5**2)], area_lbl=["all"])
-    res = evaluate_coco(gt, dt, params)
-    prec = res.precision[:, :, 0, 0, 0]  # (T, R)
+    return evaluate_coco(gt, dt, params).precision[:, :, 0, 0, 0]
+
+
+def ap_from_precision(prec: np.ndarray) -> tuple[float, float]:
+    """(T, R) interpolated precision -> (AP50, AP50:95) as pycocotools averages them (-1: no GT)."""
     if (prec <= -1).all():
         return -1.0, -1.0
     ap50 = prec[0][prec[0] > -1]
     allp = prec[prec > -1]
     return float(np.mean(ap50)), float(np.mean(allp))
+
+
+def single_class_ap(
+    gt_image: np.ndarray,
+    gt_xywh: np.ndarray,
+    dt_image: np.ndarray,
+    dt_xywh: np.ndarray,
+    dt_score: np.ndarray,
+    n_images: int,
+    max_det: int = 100,
+) -> tuple[float, float]:
+    """(AP50, AP50:95) for one category, area 'all', ``maxDets = max_det``.
+
+    Shapes as :func:`single_class_precision`. Equals pycocotools' ``stats[1]`` and
+    ``stats[0]`` for the same boxes with image ids numbered in index order and
+    detections in row order. -1 when there is no ground truth (as COCO).
+    """
+    return ap_from_precision(single_class_precision(gt_image, gt_xywh, dt_image, dt_xywh, dt_score, n_images,
+                                                    max_det))
 
 
 # ----------------------------------------------------------------------------- files

@@ -259,3 +259,11 @@ def test_read_predictions_dataframe(tmp_path):
     write_predictions(tmp_path / "q.csv", df)
     again = read_predictions(tmp_path / "q.csv")
     np.testing.assert_allclose(again[["score", "xmin", "ymax"]].to_numpy(), df[["score", "xmin", "ymax"]].to_numpy())
+
+
+def test_plots_are_written(cli, files, tmp_path):
+    labels, preds = files
+    code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--plots", tmp_path / "fig")
+    assert code == 0, err
+    for name in ("pr_curve.png", "f1_confidence.png"):
+        assert (tmp_path / "fig" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -184,3 +184,31 @@ def test_acc_weights():
 def test_prediction_for_unknown_image_is_an_error():
     with pytest.raises(DataError, match="row 3: image 'zz' is not in the labels"):
         evaluate(labels([("a",)]), preds([("a", 0.5, 0, 0, 1, 1), ("zz", 0.5, 0, 0, 1, 1)]))
+
+
+def test_confidence_curves_equal_evaluate_at_each_threshold():
+    from artuga.metrics.curves import confidence_curves, pr_curve
+    from artuga.metrics.detection import Prepared
+
+    rng = np.random.default_rng(3)
+    rows, prows = [], []
+    for i in range(60):
+        if rng.random() < 0.2:
+            rows.append((f"im{i}",))
+        else:
+            x, y = rng.uniform(0, 50, 2)
+            rows.append((f"im{i}", x, y, x + 20, y + 20))
+        for _ in range(int(rng.integers(0, 4))):
+            x, y = rng.uniform(0, 55, 2)
+            prows.append((f"im{i}", float(np.round(rng.random(), 2)), x, y, x + 20, y + 20))
+    lab, pr = labels(rows), preds(prows)
+    prep = Prepared.from_frames(lab, pr)
+    taus = np.array([0.0, 0.13, 0.5, 0.5001, 0.77, 1.0])
+    c = confidence_curves(prep, thresholds=taus)
+    for k, tau in enumerate(taus):
+        m = evaluate(lab, pr, conf=float(tau))
+        assert (c.tp[k], c.fp[k], c.n_gt - c.tp[k]) == (m["tp"], m["fp"], m["fn"])
+        assert c.f1[k] == pytest.approx(m["f1"])
+    rec, prec = pr_curve(prep)
+    assert rec.shape == prec.shape == (101,)
+    assert float(np.mean(prec)) == pytest.approx(evaluate(lab, pr)["ap50"], abs=1e-12)

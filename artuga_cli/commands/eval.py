@@ -35,6 +35,8 @@ Examples:
 
   artuga eval --labels dataset/labels.csv --predictions predictions.csv --altitude capture/frames.csv
 
+  artuga eval --labels dataset/labels.csv --predictions predictions.csv --out results/eval --plots results
+
   artuga eval --coco-gt instances_val2014.json --coco-dt results.json --json
 
 """ + (
@@ -187,8 +189,27 @@ def altitude_rows(labels: LabelArrays, predictions: PredictionArrays, frames_csv
     return rows
 
 
+def write_plots(conditions: list[tuple[str, Any]], folder: Path, iou: float) -> list[Path]:
+    """PR and F1-confidence curves of ``(label, Prepared)`` conditions -> folder/{pr_curve,f1_confidence}.png."""
+    from artuga.metrics.curves import confidence_curves, pr_curve
+    from artuga.metrics.plots import plot_f1_curves, plot_pr_curves
+
+    prs = [(label, *pr_curve(prep)) for label, prep in conditions]
+    f1s = [(label, confidence_curves(prep, iou=iou)) for label, prep in conditions]
+    return [plot_pr_curves(prs, folder / "pr_curve.png"), plot_f1_curves(f1s, folder / "f1_confidence.png")]
+
+
+def prepare_arrays(labels: LabelArrays, predictions: PredictionArrays) -> Any:
+    """:class:`artuga.metrics.detection.Prepared` of the array readers' output."""
+    from artuga.metrics.detection import Prepared
+
+    return Prepared(labels.image, labels.boxes, labels.objectness, predictions.image, predictions.score,
+                    predictions.boxes)
+
+
 def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings, split: str | None,
-                altitude: Path | None, bands: str | None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+                altitude: Path | None, bands: str | None, plots: Path | None = None
+                ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The ``--labels/--predictions`` mode: (overall row, per-altitude rows). Reads both files
     without pandas (its import costs more than evaluating 10,000 images)."""
     import numpy as np
@@ -206,6 +227,8 @@ def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings,
         predictions = predictions.subset(np.isin(predictions.image, labels.image))
     overall = metrics_row_arrays(labels, predictions, settings)
     rows = altitude_rows(labels, predictions, altitude, bands, settings) if altitude is not None else []
+    if plots is not None:
+        write_plots([("all images", prepare_arrays(labels, predictions))], plots, settings.iou)
     return overall, rows
 
 
@@ -229,6 +252,8 @@ def eval_(
                                          "altitude band."),
     bands: str | None = typer.Option(None, "--bands", metavar="EDGES",
                                      help="Altitude band edges e.g. 0,2,4,8 (default: quartiles)."),
+    plots: Path | None = typer.Option(None, "--plots", metavar="DIR",
+                                      help="Also write DIR/pr_curve.png and DIR/f1_confidence.png."),
     out: Path | None = typer.Option(None, "--out", metavar="STEM",
                                     help="Also write STEM.csv, STEM.md and STEM.json with the table rows."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object with the metrics on stdout."),
@@ -246,8 +271,8 @@ def eval_(
         raise UsageError("--coco-gt and --coco-dt go together")
     if split is not None and split not in ("train", "val", "test"):
         raise UsageError(f"--split must be train, val or test (got {split!r})")
-    if coco_mode and (split is not None or altitude is not None):
-        raise UsageError("--split and --altitude apply to --labels/--predictions only")
+    if coco_mode and (split is not None or altitude is not None or plots is not None):
+        raise UsageError("--split, --altitude and --plots apply to --labels/--predictions only")
     if bands is not None and altitude is None:
         raise UsageError("--bands needs --altitude")
 
@@ -275,7 +300,7 @@ def eval_(
 
     assert labels is not None and predictions is not None
     settings = EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight)
-    overall, band_rows = eval_labels(labels, predictions, settings, split, altitude, bands)
+    overall, band_rows = eval_labels(labels, predictions, settings, split, altitude, bands, plots)
     rows = [{"condition": "All", **overall}, *band_rows]
     if out is not None:
         write_tables(rows, out)
