@@ -98,7 +98,7 @@ def sample_lighting(rng: np.random.Generator) -> Lighting:
     e = math.radians(el)
     sun_dir = np.array([math.cos(e) * math.cos(az), math.cos(e) * math.sin(az), math.sin(e)])
     sun = {"day": 1.0, "overcast": 0.12, "dusk": 0.45, "night": 0.0}[mode]
-    ambient = {"day": 0.3, "overcast": 0.75, "dusk": 0.18, "night": 0.012}[mode]
+    ambient = {"day": 0.3, "overcast": 0.75, "dusk": 0.18, "night": 0.003}[mode]
     t_air = {"day": rng.uniform(285, 306), "overcast": rng.uniform(280, 295), "dusk": rng.uniform(280, 296),
              "night": rng.uniform(272, 290)}[mode]
     return Lighting(mode, sun_dir, sun, ambient, float(2 ** rng.uniform(-0.6, 0.6)), float(t_air))
