@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,6 +34,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "eval.json"
+_CPU: list[float] = []  # CPU seconds (user + sys) of each timed child, in call order
 
 PYCOCO_SCRIPT = r'''
 import contextlib, io, json, sys
@@ -95,10 +97,14 @@ def make_data(folder: Path, n_images: int, seed: int) -> tuple[Path, Path, int]:
 
 
 def timed(cmd: list[str]) -> tuple[float, dict]:
+    """Run ``cmd``; (wall seconds, its last stdout line as JSON); CPU time goes to _CPU."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT,
                           env={**os.environ, "PYTHONHASHSEED": "0"})
     elapsed = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    _CPU.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"command failed ({proc.returncode}): {' '.join(cmd)}\n{proc.stderr}")
     return elapsed, json.loads(proc.stdout.strip().splitlines()[-1])
@@ -119,13 +125,15 @@ def main() -> None:
         ours_cmd = [sys.executable, "-m", "artuga", "eval", "--labels", str(lp), "--predictions", str(pp),
                     "--json"]
         ref_cmd = [sys.executable, str(script), str(lp), str(pp)]
-        ours_t, ref_t = [], []
+        ours_t, ref_t, ours_cpu, ref_cpu = [], [], [], []
         ours = ref = {}
         for _ in range(args.repeats):  # interleaved, so load changes hit both
             t, ours = timed(ours_cmd)
             ours_t.append(t)
+            ours_cpu.append(_CPU[-1])
             t, ref = timed(ref_cmd)
             ref_t.append(t)
+            ref_cpu.append(_CPU[-1])
     d50 = abs(ours["ap50"] - ref["ap50"])
     d5095 = abs(ours["ap50_95"] - ref["ap50_95"])
     result = {
@@ -134,6 +142,8 @@ def main() -> None:
         "artuga_s": statistics.median(ours_t), "pycocotools_s": statistics.median(ref_t),
         "artuga_runs_s": ours_t, "pycocotools_runs_s": ref_t,
         "speedup": statistics.median(ref_t) / statistics.median(ours_t),
+        "artuga_cpu_s": statistics.median(ours_cpu), "pycocotools_cpu_s": statistics.median(ref_cpu),
+        "cpu_speedup": statistics.median(ref_cpu) / statistics.median(ours_cpu),
         "ap50": ours["ap50"], "ap50_95": ours["ap50_95"],
         "pycocotools_ap50": ref["ap50"], "pycocotools_ap50_95": ref["ap50_95"],
         "max_abs_ap_difference": max(d50, d5095), "ap_agree_1e-6": max(d50, d5095) <= 1e-6,
@@ -145,7 +155,8 @@ def main() -> None:
           f"runs {[round(t, 3) for t in ours_t]}")
     print(f"  pycocotools (whole process) : {result['pycocotools_s']:.3f} s   "
           f"runs {[round(t, 3) for t in ref_t]}")
-    print(f"  speedup                     : {result['speedup']:.1f}x")
+    print(f"  speedup                     : {result['speedup']:.1f}x (wall), "
+          f"{result['cpu_speedup']:.1f}x (CPU: {result['artuga_cpu_s']:.3f} s vs {result['pycocotools_cpu_s']:.3f} s)")
     print(f"  AP50    {ours['ap50']:.12f} vs {ref['ap50']:.12f}")
     print(f"  AP50:95 {ours['ap50_95']:.12f} vs {ref['ap50_95']:.12f}")
     print(f"  max |AP difference|         : {result['max_abs_ap_difference']:.2e}")

@@ -1,13 +1,15 @@
 """`artuga eval`: detection metrics (SPEC section 3) and COCO bbox evaluation.
 
 Extension points for the model-driven modes (``--model``, ``--disable``,
-``--ablation``, ``--weather``): build a predictions DataFrame (SPEC 2.4 columns)
-for each condition, then
+``--ablation``, ``--weather``): run the model once per condition into a
+predictions DataFrame (SPEC 2.4 columns: image, score, xmin, ymin, xmax, ymax), then
 
-- ``metrics_row(labels, predictions, settings, condition=...)`` -> one row dict
-  (the SPEC keys and more, ``condition`` first);
-- ``show_rows(rows, title)`` prints the paper-layout rich table on stderr;
-- ``artuga.metrics.tables.write_tables(rows, stem)`` writes CSV, Markdown, JSON;
+- ``metrics_row(labels_df, predictions_df, EvalSettings(...), condition="LiDAR+Thermal")``
+  -> one row dict (``condition`` first, then the SPEC keys and more);
+- ``show_rows(rows, title)`` prints the paper-layout table on stderr;
+- ``artuga.metrics.tables.write_tables(rows, stem)`` writes stem.csv/.md/.json;
+- ``write_plots([(condition, Prepared.from_frames(labels_df, predictions_df)), ...], folder, iou)``
+  overlays the conditions' PR and F1-confidence curves;
 - ``emit_json({"rows": json_safe(rows)})`` for ``--json``.
 """
 
