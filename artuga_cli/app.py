@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "artuga.commands.split",
     "artuga.commands.calibrate",
     "artuga.commands.project",
+    "artuga.commands.fuse",
     "artuga.commands.augment",
     "artuga.commands.train",
     "artuga.commands.predict",
@@ -97,7 +98,12 @@ def _one_line(text: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``artuga`` console script; always ends with ``sys.exit``."""
-    args, flags = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
+    sys.exit(run(list(sys.argv[1:] if argv is None else argv)))
+
+
+def run(argv: list[str]) -> int:
+    """Run one artuga command line in-process and return its exit code (never raises)."""
+    args, flags = _split_global_flags(list(argv))
     set_flags(quiet=flags["quiet"], debug=flags["debug"])
     command = typer.main.get_command(app)
     code = 0
@@ -132,4 +138,4 @@ def main(argv: list[str] | None = None) -> None:
             f"artuga: internal error: {type(exc).__name__}: {_one_line(str(exc))} (rerun with --debug for the "
             "traceback)", markup=False, soft_wrap=True)
         code = 1
-    sys.exit(code)
+    return code

@@ -136,6 +136,23 @@ def intersect(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, n
     return t, (normal @ R.T).astype(np.float32)
 
 
+def _slab_candidates(box: Solid, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Mask of rays (N, 3) from ``o`` whose segment between the box's top and bottom planes
+    overlaps its footprint: a cheap, exact pre-filter for an axis-aligned, unrotated box."""
+    c, s = np.asarray(box.centre, np.float32), np.asarray(box.size, np.float32) / 2
+    z0, z1 = c[2] - s[2], c[2] + s[2]
+    if z0 <= o[2] <= z1 or abs(o[2]) < EPS:
+        return np.ones(len(d), bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (z1 - o[2]) / d[:, 2], (z0 - o[2]) / d[:, 2]
+    ok = np.isfinite(ta) & np.isfinite(tb) & (np.maximum(ta, tb) > 0)
+    ta, tb = np.where(ok, np.maximum(ta, 0), 0), np.where(ok, np.maximum(tb, 0), 0)
+    for axis in (0, 1):
+        pa, pb = o[axis] + ta * d[:, axis], o[axis] + tb * d[:, axis]
+        ok &= (np.minimum(pa, pb) <= c[axis] + s[axis]) & (np.maximum(pa, pb) >= c[axis] - s[axis])
+    return ok
+
+
 @dataclass
 class Hits:
     """Ray hits: t (N,), surface id (N,) int16, unit normals (N, 3), points (N, 3)."""
@@ -169,6 +186,8 @@ def cast(o: np.ndarray, d: np.ndarray, pad: Solid, objects: list[Solid], masks: 
             idx = np.flatnonzero(sel)
         else:
             idx = sel
+        if k == 0 and solid.kind == "box" and solid.yaw == 0.0 and len(idx):
+            idx = idx[_slab_candidates(solid, o, d[idx])]
         if len(idx) == 0:
             continue
         tk, nk = intersect(solid, o, d[idx])
