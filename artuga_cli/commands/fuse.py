@@ -1,0 +1,89 @@
+"""`artuga fuse`: raw capture -> fused 3-channel dataset (visual, thermal, LiDAR), SPEC 2.3."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from artuga.console import emit_json, info, progress, warn
+from artuga.errors import UsageError
+
+EXAMPLES = """
+Examples:
+
+  artuga fuse --capture capture --out dataset
+
+  artuga fuse --capture capture --out dataset --size 160 --workers 2 --preview grid.png
+
+  artuga fuse --capture capture --out dataset --fit crop --thermal-range 280-320 --thermal-depth lidar --strict
+"""
+
+
+def _parse_range(text: str) -> tuple[float, float] | None:
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        lo, hi = (float(v) for v in text.split("-"))
+    except ValueError as exc:
+        raise UsageError(f"--thermal-range must look like 273.15-333.15 (kelvin) or auto (got {text!r})") from exc
+    if not hi > lo > 0:
+        raise UsageError(f"--thermal-range must be LO-HI kelvin with 0 < LO < HI (got {text!r})")
+    return lo, hi
+
+
+def fuse(
+    capture: Path = typer.Option(..., "--capture", help="Raw capture folder (SPEC 2.1)."),
+    out: Path = typer.Option(..., "--out", help="Dataset folder to write (SPEC 2.3); a rerun resumes."),
+    size: int = typer.Option(160, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
+    workers: int = typer.Option(1, "--workers", min=1, max=64, help="Worker processes (output does not depend on it)."),
+    fit: str = typer.Option("letterbox", "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
+    thermal_range: str = typer.Option("273.15-333.15", "--thermal-range",
+                                      help="Kelvin mapped onto 0-255 (LO-HI), or auto (per frame 1-99 %)."),
+    thermal_depth: str = typer.Option("plane", "--thermal-depth",
+                                      help="Scene depth for registering thermal: plane (ground plane from the "
+                                      "LiDAR) or lidar (per-pixel LiDAR depth, plane elsewhere)."),
+    lidar_render: str = typer.Option("intensity", "--lidar-render", help="LiDAR channel: intensity, range, depth."),
+    lidar_densify: int = typer.Option(1, "--lidar-densify", min=0, max=10,
+                                      help="Nearest-return dilation of the LiDAR channel, in output pixels."),
+    max_range: float = typer.Option(80.0, "--max-range", help="Metres mapped to 255 (range/depth rendering)."),
+    strict: bool = typer.Option(False, "--strict", help="A frame with a missing or unreadable modality is fatal."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an output fused with other options."),
+    preview: Path | None = typer.Option(None, "--preview",
+                                        help="Also write a PNG grid: each channel and the stack, with the box."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
+) -> None:
+    """Fuse a raw capture into 3-channel images (visual, thermal registered, LiDAR projected) + labels.csv."""
+    from artuga.fusion.fuse import FuseConfig, fuse_capture
+    from artuga.fusion.projection import RENDER_MODES
+
+    if fit not in ("letterbox", "crop", "stretch"):
+        raise UsageError(f"--fit must be letterbox, crop or stretch (got {fit!r})")
+    if thermal_depth not in ("plane", "lidar"):
+        raise UsageError(f"--thermal-depth must be plane or lidar (got {thermal_depth!r})")
+    if lidar_render not in RENDER_MODES:
+        raise UsageError(f"--lidar-render must be one of {', '.join(RENDER_MODES)} (got {lidar_render!r})")
+    if max_range <= 0:
+        raise UsageError("--max-range must be positive")
+    config = FuseConfig(size=size, fit=fit, thermal_range_k=_parse_range(thermal_range),
+                        thermal_depth=thermal_depth, lidar_render=lidar_render, lidar_densify=lidar_densify,
+                        lidar_max_range=max_range)
+
+    def bar(it, total):
+        return progress(it, total, "fuse")
+
+    report = fuse_capture(capture, out, config, workers=workers, strict=strict, overwrite=overwrite,
+                          progress=bar, warn=warn)
+    if preview is not None:
+        from artuga.fusion.fuse_preview import write_preview
+
+        write_preview(out, preview)
+        report["preview"] = str(preview)
+    if as_json:
+        emit_json(report)
+    else:
+        info(f"fused {report['fused']} frames ({report['resumed']} already done, {report['skipped']} skipped) "
+             f"into {out} in {report['seconds']:.1f} s ({report['fps'] or 0:.1f} frames/s)")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("fuse", help=(fuse.__doc__ or "") + "\n\n" + EXAMPLES)(fuse)
