@@ -212,3 +212,15 @@ def test_confidence_curves_equal_evaluate_at_each_threshold():
     rec, prec = pr_curve(prep)
     assert rec.shape == prec.shape == (101,)
     assert float(np.mean(prec)) == pytest.approx(evaluate(lab, pr)["ap50"], abs=1e-12)
+
+
+def test_paper_conditions_and_comparison_table():
+    from artuga.metrics.paper import ABLATION, PAPER_TABLE_II, PAPER_TABLE_III, WEATHER, comparison_markdown
+
+    assert [a.condition for a in ABLATION] == [r["condition"] for r in PAPER_TABLE_II]
+    assert [w.condition for w in WEATHER] == [r["condition"] for r in PAPER_TABLE_III]
+    assert ABLATION[0].disabled == ("visual", "thermal") and ABLATION[-1].disabled == ()
+    assert WEATHER[4].brightness == -50.0 and WEATHER[7].fog == (50.0, 90.0)
+    md = comparison_markdown([{"condition": "All", "tpr": 1.0, "recall": 0.5, "f1": 0.6, "ap50": 0.7,
+                               "ap50_95": float("nan")}], PAPER_TABLE_II)
+    assert "| All | 1.00 (1.00) | 0.50 (1.00) | 0.60 (1.00) | 0.70 (0.90) | - (0.45) |" in md
