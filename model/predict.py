@@ -32,9 +32,15 @@ def _disable_indices(channels: Sequence[str], disable: Sequence[str]) -> list[in
     return out
 
 
-def predict_dataset(model: str | Path | None, data: str | Path, split: str | None = None,
-                    disable: Sequence[str] = (), device: str = "auto", onnx: str | Path | None = None,
-                    batch: int = 64) -> pd.DataFrame:
+def predict_dataset(
+    model: str | Path | None,
+    data: str | Path,
+    split: str | None = None,
+    disable: Sequence[str] = (),
+    device: str = "auto",
+    onnx: str | Path | None = None,
+    batch: int = 64,
+) -> pd.DataFrame:
     """Predictions for every image of ``split`` (None or 'all': every image) of a fused dataset."""
     data = Path(data)
     info = read_dataset_info(data)
@@ -64,7 +70,7 @@ def predict_dataset(model: str | Path | None, data: str | Path, split: str | Non
     if onnx is not None:
         objs, boxes = [], []
         for start in range(0, len(ds), batch):
-            x = ds.images[start:start + batch].astype(np.float32) / 255.0
+            x = ds.images[start : start + batch].astype(np.float32) / 255.0
             score, box = session.run(None, {"images": x})
             objs.append(score)
             boxes.append(box)
@@ -82,3 +88,64 @@ def write_predictions(path: str | Path, df: pd.DataFrame) -> None:
     """predictions.csv atomically (6 decimals)."""
     with atomic_path(path) as tmp:
         df[PREDICTION_COLUMNS].to_csv(tmp, index=False, float_format="%.6f")
+
+
+DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
+
+
+def predict_capture(
+    model: str | Path | None,
+    capture: str | Path,
+    out: str | Path,
+    onnx: str | Path | None = None,
+    device: str = "auto",
+    batch: int = 64,
+    disable: Sequence[str] = (),
+    size: int = 160,
+    fit: str = "letterbox",
+    workers: int = 1,
+) -> pd.DataFrame:
+    """Fuse a raw capture on the fly (``artuga fuse`` defaults), detect, write detections.csv (SPEC 2.5).
+
+    Boxes are mapped back from the fused raster to visual-camera pixels (inverse of the fuse
+    fit, clipped to the image); frames the fuser skipped get no row.
+    """
+    import tempfile
+
+    from artuga.datasets.capture import CaptureLayout
+    from artuga.fusion.calibration import load_calibration
+    from artuga.fusion.fuse import FuseConfig, fuse_capture, make_fit
+
+    capture, out = Path(capture), Path(out)
+    layout = CaptureLayout(capture)
+    calib = load_calibration(layout.calibration)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".predict-fuse.", dir=out.parent) as tmp:
+        fused = Path(tmp) / "fused"
+        fuse_capture(capture, fused, FuseConfig(size=size, fit=fit), workers=workers)
+        preds = predict_dataset(model, fused, None, disable, device, onnx, batch)
+    m = make_fit(calib.visual.width, calib.visual.height, size, fit)
+    w, h = calib.visual.width, calib.visual.height
+    xyxy = preds[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64)
+    xyxy[:, [0, 2]] = np.clip((xyxy[:, [0, 2]] - m.ox) / m.sx, 0, w)
+    xyxy[:, [1, 3]] = np.clip((xyxy[:, [1, 3]] - m.oy) / m.sy, 0, h)
+    frames = pd.read_csv(layout.frames, dtype={"frame": str})
+    det = pd.DataFrame(
+        {
+            "frame": [Path(p).stem for p in preds["image"]],
+            "score": preds["score"],
+            "xmin": xyxy[:, 0],
+            "ymin": xyxy[:, 1],
+            "xmax": xyxy[:, 2],
+            "ymax": xyxy[:, 3],
+        }
+    )
+    cols = [c for c in ("frame", "timestamp", "altitude_m") if c in frames.columns]
+    det = det.merge(frames[cols], on="frame", how="left")
+    for c in ("timestamp", "altitude_m"):
+        if c not in det.columns:
+            det[c] = np.nan
+    det = det[DETECTION_COLUMNS]
+    with atomic_path(out) as tmp_csv:
+        det.to_csv(tmp_csv, index=False, float_format="%.6f")
+    return det

@@ -43,6 +43,10 @@ RESULTS_COLUMNS = ["epoch", "lr", "train_loss", "train_obj_loss", "train_box_los
                    "val_obj_loss", "val_box_loss", "acc_obj", "acc_box", "acc", "tpr", "tnr", "ap50",
                    "ap50_95", "seconds"]
 
+# Default epochs per preset: the paper's 200; tiny is sized to train the 914-frame recipe
+# (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
+DEFAULT_EPOCHS = {"paper": 200, "tiny": 12}
+
 ProgressFn = Callable[[Iterable[Any], int, str], Iterator[Any]]
 
 
@@ -67,6 +71,7 @@ class TrainOptions:
     overrides: dict[str, Any] = field(default_factory=dict)  # input_size, widths, depth, heads, embed_dim
     runs_root: Path = Path("runs/train")
     figures: bool = True
+    threads: int | None = None       # torch intra-op threads (None: torch's default)
 
 
 def pick_device(name: str) -> torch.device:
@@ -257,6 +262,8 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
         raise UsageError(f"--loss must be one of {', '.join(BOX_LOSSES)}, got {opts.loss!r}")
     if opts.batch < 1 or opts.lr <= 0 or opts.patience < 1:
         raise UsageError("--batch and --patience must be >= 1 and --lr > 0")
+    if opts.threads:
+        torch.set_num_threads(opts.threads)
     device = pick_device(opts.device)
     ddp = _Dist(device)
     device = ddp.device
@@ -331,7 +338,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: _Dist, progress: Progr
     train_args = {"seed": opts.seed, "batch": opts.batch, "lr": opts.lr, "patience": opts.patience,
                   "lr_patience": opts.lr_patience, "loss": opts.loss, "w_obj": opts.w_obj,
                   "w_box": opts.w_box,
-                  "epochs": opts.epochs if opts.epochs is not None else 200, "data": str(opts.data)}
+                  "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
+                  "data": str(opts.data)}
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])

@@ -41,17 +41,16 @@ def train(
         "--data",
         help="Fused dataset folder (SPEC 2.3) with train and val splits. Default: ./dataset.",
     ),
-    preset: str = typer.Option(
-        "auto", "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."
-    ),
+    preset: str = typer.Option("auto", "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
     epochs: int | None = typer.Option(
-        None, "--epochs", min=1, help="Epochs (default 200, the paper's; with --resume the run's own value)."
+        None,
+        "--epochs",
+        min=1,
+        help="Epochs (default: 200 for paper as in the paper, 12 for tiny; with --resume the run's own value).",
     ),
     batch: int = typer.Option(16, "--batch", min=1, help="Batch size (per process under torchrun)."),
     lr: float = typer.Option(3e-4, "--lr", help="AdamW learning rate."),
-    patience: int = typer.Option(
-        30, "--patience", min=1, help="Early stopping: epochs without a better val loss."
-    ),
+    patience: int = typer.Option(30, "--patience", min=1, help="Early stopping: epochs without a better val loss."),
     lr_patience: int = typer.Option(
         10, "--lr-patience", min=0, help="ReduceLROnPlateau patience (epochs) before lr x 0.1."
     ),
@@ -63,18 +62,15 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue RUNDIR/last.pt exactly."),
     seed: int = typer.Option(0, "--seed", help="Seed of initialization, shuffling and dropout."),
     device: str = typer.Option("auto", "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps."),
-    workers: int = typer.Option(
-        0, "--workers", min=0, help="DataLoader worker processes (images are in memory)."
-    ),
+    workers: int = typer.Option(0, "--workers", min=0, help="DataLoader worker processes (images are in memory)."),
     loss: str = typer.Option("ciou", "--loss", help="Box loss on positives: ciou, diou or giou."),
     input_size: int | None = typer.Option(None, "--input-size", help="Override the preset's input size."),
     widths: str | None = typer.Option(None, "--widths", help="Override the stem widths, e.g. 16,32,320."),
     embed_dim: int | None = typer.Option(None, "--embed-dim", help="Override e_d (d_model = 3 e_d)."),
     depth: int | None = typer.Option(None, "--depth", help="Override the number of encoder layers."),
-    heads: int | None = typer.Option(
-        None, "--heads", help="Override the attention heads (must divide 3 e_d)."
-    ),
+    heads: int | None = typer.Option(None, "--heads", help="Override the attention heads (must divide 3 e_d)."),
     amp: bool = typer.Option(True, "--amp/--no-amp", help="Mixed precision on CUDA."),
+    threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (default: torch's)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Train ViTAL: AdamW(0.9, 0.999, 1e-8, wd 0.01), ReduceLROnPlateau on val loss (x0.1, min 1e-6,
@@ -106,6 +102,7 @@ def train(
         workers=workers,
         loss=loss,
         amp=amp,
+        threads=threads,
         overrides={k: v for k, v in overrides.items() if v is not None},
     )
     summary = run_train(opts, progress=lambda it, total, desc: progress(it, total, desc))

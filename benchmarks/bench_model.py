@@ -1,0 +1,52 @@
+"""`artuga bench` figures for both presets: ViTAL vs ViT-B/16, PyTorch eager vs ONNX Runtime.
+
+    python benchmarks/bench_model.py [--runs 20]
+
+Writes benchmarks/results/model.json: {"paper": <artuga bench --json>, "tiny": {...}} with
+parameters, GFLOPs, batch-1 latency (median after warm-up), batch-16 throughput, ONNX Runtime
+latency/throughput, achieved GFLOP/s and the measured matmul peak of this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from artuga.model.bench import run_bench
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--batch-runs", type=int, default=3)
+    args = ap.parse_args()
+    out = {
+        "paper": run_bench("paper", runs=args.runs, batch_runs=args.batch_runs),
+        "tiny": run_bench("tiny", runs=args.runs, batch_runs=args.batch_runs, include_baseline=False),
+        "note": "CPU only; measured on the shared 2-core machine while other jobs ran (noisy)",
+    }
+    path = ROOT / "benchmarks" / "results" / "model.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    for preset in ("paper", "tiny"):
+        for name in ("vital", "vit_b16"):
+            if name in out[preset]:
+                r = out[preset][name]
+                print(
+                    f"{preset:5} {name:8} params {r['parameters']:>11,}  GFLOPs {r['gflops']:7.3f}  "
+                    f"b1 {r['latency_ms']:8.1f} ms  b16 {r['throughput_ips']:7.1f} img/s  "
+                    f"ORT b1 {r.get('onnx_latency_ms', float('nan')):8.1f} ms  "
+                    f"ORT b16 {r.get('onnx_throughput_ips', float('nan')):7.1f} img/s"
+                )
+    print(
+        f"latency ViTAL/ViT-B16 (paper preset): {out['paper']['latency_ratio_vital_over_vit_b16']:.2f}; "
+        f"matmul peak {out['paper']['machine']['matmul_peak_gflops_per_s']:.1f} GFLOP/s"
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
