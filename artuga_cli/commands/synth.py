@@ -16,6 +16,8 @@ Examples:
   artuga synth --out capture --frames 200 --workers 2 --resolution 1440x1080
 
   artuga synth --out capture --frames 12 --preview grid.png
+
+  artuga synth --out calib_capture --frames 40 --calibration
 """
 
 
@@ -39,6 +41,9 @@ def synth(
     resolution: str = typer.Option("720x540", "--resolution", help="Visual camera size WxH (1440x1080 too)."),
     negatives: float = typer.Option(0.15, "--negatives", min=0.0, max=1.0,
                                     help="Fraction of frames with no usable marker in view."),
+    calibration: bool = typer.Option(
+        False, "--calibration", help="Extrinsic-calibration capture: the whole pad in view at many tilted "
+        "poses; calibration.yaml gets nominal extrinsics, calibration_truth.yaml the true rig."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a non-empty output folder."),
     preview: Path | None = typer.Option(None, "--preview",
                                         help="Also write a PNG grid of a few frames per modality with boxes."),
@@ -49,7 +54,7 @@ def synth(
 
     size = _parse_size(resolution, "--resolution")
     assert size is not None
-    config = SynthConfig(frames=frames, seed=seed, visual_size=size, negatives=negatives)
+    config = SynthConfig(frames=frames, seed=seed, visual_size=size, negatives=negatives, calibration=calibration)
 
     def bar(it, total):
         return progress(it, total, "synth")

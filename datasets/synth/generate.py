@@ -44,10 +44,13 @@ class SynthConfig:
     seed: int = 0
     visual_size: tuple[int, int] = (720, 540)
     negatives: float = 0.15
+    calibration: bool = False  # artuga synth --calibration: every frame a 'calibration' view (negatives unused)
 
     def plan(self) -> list[str]:
         """Intent per frame: 'positive', 'out_of_view' or 'covered' (exactly round(negatives * frames)
         negatives, a quarter of them covered), shuffled by the seed."""
+        if self.calibration:
+            return ["calibration"] * self.frames
         n_neg = int(round(self.negatives * self.frames))
         n_cov = n_neg // 4
         intents = ["covered"] * n_cov + ["out_of_view"] * (n_neg - n_cov) + ["positive"] * (self.frames - n_neg)
@@ -160,7 +163,13 @@ def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, ove
     with atomic_dir(out, overwrite=overwrite) as tmp:
         for sub in ("visual", "thermal", "lidar"):
             (tmp / sub).mkdir()
-        rig.calibration().save(tmp / "calibration.yaml")
+        if config.calibration:  # nominal extrinsics for the solver, the truth beside them
+            from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration
+
+            nominal_calibration(rig).save(tmp / "calibration.yaml")
+            rig.calibration().save(tmp / TRUTH_FILE)
+        else:
+            rig.calibration().save(tmp / "calibration.yaml")
         stream: Iterable[dict[str, Any]] = _run(tasks, workers, config, tmp)
         if progress is not None:
             stream = progress(stream, len(tasks))
@@ -174,6 +183,8 @@ def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, ove
                 "marker": {"dictionary": "DICT_5X5_50", "ids": list(marker.MARKER_IDS),
                            "pad_size_m": marker.PAD_SIZE, "pad_height_m": marker.PAD_HEIGHT},
                 "config": asdict(config)}
+        if not config.calibration:  # keep the normal mode's capture.yaml as it was
+            del meta["config"]["calibration"]
         import yaml
 
         write_text_atomic(tmp / "capture.yaml", yaml.safe_dump(meta, sort_keys=False))

@@ -83,7 +83,7 @@ class Scene:
     surface: str
     ground: GroundMaps
     clutter: list[Clutter]
-    intent: str  # positive, out_of_view, covered
+    intent: str  # positive, out_of_view, covered (calibration: artuga synth --calibration)
     decoys: list[str] = field(default_factory=list)
 
     @property
@@ -139,6 +139,10 @@ def marker_in_view_fraction(pose: Pose, rig: Rig) -> float:
 def sample_pose(rng: np.random.Generator, rig: Rig, intent: str) -> Pose:
     """Draw a pose: for 'positive'/'covered' the pad centre falls inside the image, for
     'out_of_view' the pad is entirely outside it. Rejection sampling, seeded."""
+    if intent == "calibration":  # artuga synth --calibration (datasets/synth/calibration.py)
+        from artuga.datasets.synth.calibration import sample_calibration_pose
+
+        return sample_calibration_pose(rng, rig)
     W, H = rig.visual.width, rig.visual.height
     for _ in range(200):
         alt = rng.uniform(*ALTITUDE_RANGE)
@@ -278,6 +282,10 @@ def shadow_map(grid: GroundGrid, solids: list[Solid], sun_dir: np.ndarray, softn
 
 def sample_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
     """Everything random about one frame, drawn from ``rng`` in a fixed order."""
+    if intent == "calibration":  # artuga synth --calibration (datasets/synth/calibration.py)
+        from artuga.datasets.synth.calibration import sample_calibration_scene
+
+        return sample_calibration_scene(rng, rig)
     lighting = sample_lighting(rng)
     surface = str(rng.choice(SURFACES, p=[0.35, 0.3, 0.15, 0.2]))
     pose = sample_pose(rng, rig, intent)
