@@ -2,15 +2,17 @@
 
 ``artuga eval`` on 10,000 images is dominated by fixed costs, and importing
 pandas is the largest of them, so the CSV files it reads (labels.csv,
-predictions.csv) can be parsed with the standard ``csv`` module into numpy
-string columns. Missing-value spellings follow pandas' defaults, and rows are
-numbered like the pandas readers do (header = row 1, blank lines skipped), so
-messages match.
+predictions.csv, frames.csv) are parsed with plain Python string operations
+(the ``csv`` module when a file has quotes) into lists of cell strings.
+Missing-value spellings follow pandas' defaults, and rows are numbered like the
+pandas readers do (header = row 1, blank lines skipped), so messages match.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +23,8 @@ NA_VALUES = frozenset(["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-N
                        "1.#QNAN", "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null"])
 
 
-def read_table(path: str | Path, empty_message: str = "file is empty") -> tuple[list[str], dict[str, np.ndarray]]:
-    """Read a CSV file -> (header, {column: (N,) str array}).
+def read_table(path: str | Path, empty_message: str = "file is empty") -> tuple[list[str], dict[str, list[str]]]:
+    """Read a CSV file -> (header, {column: list of N cell strings}).
 
     Blank lines are skipped; short rows are padded with empty cells; a row with
     more cells than the header is an error naming its row. Raises DataError for a
@@ -30,55 +32,60 @@ def read_table(path: str | Path, empty_message: str = "file is empty") -> tuple[
     """
     path = Path(path)
     try:
-        with open(path, encoding="utf-8-sig", newline="") as f:
-            rows = [r for r in csv.reader(f) if r]
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError as exc:
         raise DataError("file not found", path) from exc
     except IsADirectoryError as exc:
         raise DataError("is a folder, not a CSV file", path) from exc
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise DataError(f"cannot parse CSV ({str(exc).splitlines()[0] if str(exc) else exc!r})", path) from exc
-    if not rows or all(not "".join(r).strip() for r in rows[:1]):
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot read ({exc})", path) from exc
+    try:
+        if '"' in text:
+            rows = [r for r in csv.reader(io.StringIO(text, newline="")) if r]
+        else:
+            rows = [line.split(",") for line in text.splitlines() if line]
+    except csv.Error as exc:
+        raise DataError(f"cannot parse CSV ({exc})", path) from exc
+    if not rows or not "".join(rows[0]).strip():
         raise DataError(empty_message, path)
     header = [h.strip() for h in rows[0]]
     width = len(header)
     body = rows[1:]
     for i, r in enumerate(body):
-        if len(r) > width:
-            raise DataError(f"cannot parse CSV (row {i + 2} has {len(r)} fields, the header {width})", path)
-        if len(r) < width:
+        if len(r) != width:
+            if len(r) > width:
+                raise DataError(f"cannot parse CSV (row {i + 2} has {len(r)} fields, the header {width})", path)
             body[i] = r + [""] * (width - len(r))
     if body:
         cols = list(zip(*body, strict=True))
-        table = {name: np.array(cols[j], dtype=str) for j, name in enumerate(header)}
-    else:
-        table = {name: np.zeros(0, dtype=str) for name in header}
-    return header, table
+        return header, {name: list(cols[j]) for j, name in enumerate(header)}
+    return header, {name: [] for name in header}
 
 
-def is_na(values: np.ndarray) -> np.ndarray:
-    """(N,) str -> (N,) bool: cells pandas would read as missing."""
-    if len(values) == 0:
-        return np.zeros(0, dtype=bool)
-    return np.isin(values, list(NA_VALUES))
+def is_na(values: list[str]) -> np.ndarray:
+    """N cell strings -> (N,) bool: cells pandas would read as missing."""
+    return np.fromiter((v in NA_VALUES for v in values), dtype=bool, count=len(values))
 
 
-def to_float(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N,) str -> (floats with NaN for missing cells, (N,) bool 'not a number' mask).
+def to_float(values: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """N cell strings -> ((N,) floats with NaN for missing cells, (N,) bool 'not a number' mask).
 
-    A cell that is missing (NA spelling) is NaN and not flagged; a cell that is
-    not a number is NaN and flagged.
+    A missing cell (an NA spelling) is NaN and not flagged; a cell that is not a
+    number is NaN and flagged.
     """
-    out = np.full(len(values), np.nan)
-    na = is_na(values)
-    ok = ~na
-    bad = np.zeros(len(values), dtype=bool)
+    nan = math.nan
     try:
-        out[ok] = np.char.strip(values[ok]).astype(np.float64)
+        out = np.array([float(v) if v else nan for v in values], dtype=np.float64)
+        return out, np.zeros(len(values), dtype=bool)
     except ValueError:
-        for i in np.flatnonzero(ok):
-            try:
-                out[i] = float(values[i])
-            except ValueError:
-                bad[i] = True
+        pass
+    out = np.full(len(values), nan)
+    bad = np.zeros(len(values), dtype=bool)
+    for i, v in enumerate(values):
+        if v in NA_VALUES:
+            continue
+        try:
+            out[i] = float(v)
+        except ValueError:
+            bad[i] = True
     return out, bad

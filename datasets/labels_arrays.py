@@ -61,7 +61,7 @@ def read_label_arrays(path: str | Path) -> LabelArrays:
         v, bad = to_float(t[col])
         if bad.any():
             i = _first(bad)
-            raise DataError(f"row {i + 2}: {col} is not a number ({str(t[col][i])!r})", path)
+            raise DataError(f"row {i + 2}: {col} is not a number ({t[col][i]!r})", path)
         values[col] = v
     obj = values["objectness"]
     bad_obj = ~np.isin(obj, (0.0, 1.0))
@@ -80,18 +80,16 @@ def read_label_arrays(path: str | Path) -> LabelArrays:
     empty = is_na(image)
     if empty.any():
         raise DataError(f"row {_first(empty) + 2}: image is empty", path)
-    if len(image):
-        _, first = np.unique(image, return_index=True)
-        dup = np.ones(len(image), dtype=bool)
-        dup[first] = False
-        if dup.any():
-            i = _first(dup)
-            raise DataError(f"row {i + 2}: image {str(image[i])!r} is listed twice", path)
-    for i, rel in enumerate(image.tolist()):
+    seen: set[str] = set()
+    for i, name in enumerate(image):
+        if name in seen:
+            raise DataError(f"row {i + 2}: image {name!r} is listed twice", path)
+        seen.add(name)
+    for i, rel in enumerate(image):
         if _leaves(rel):
             raise DataError(f"row {i + 2}: image path {rel!r} leaves the dataset folder", path)
     if "split" in header:
-        split = np.where(is_na(t["split"]), "train", t["split"]).astype(str)
+        split = np.where(is_na(t["split"]), "train", np.array(t["split"], dtype=object)).astype(str)
         bad_split = ~np.isin(split, SPLITS)
         if bad_split.any():
             i = _first(bad_split)
@@ -100,6 +98,6 @@ def read_label_arrays(path: str | Path) -> LabelArrays:
         split = np.full(len(image), "train")
     source = None
     if "source" in header:
-        source = np.where(is_na(t["source"]), "", t["source"]).astype(str)
-    return LabelArrays(image=image.astype(str), boxes=boxes, objectness=obj.astype(np.int64), split=split,
+        source = np.where(is_na(t["source"]), "", np.array(t["source"], dtype=object)).astype(str)
+    return LabelArrays(image=np.array(image, dtype=str), boxes=boxes, objectness=obj.astype(np.int64), split=split,
                        source=source)

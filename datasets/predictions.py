@@ -61,7 +61,7 @@ def read_prediction_arrays(path: str | Path, known_images: Iterable[str] | np.nd
         bad = ~np.isfinite(v)
         if bad.any():
             i = _first(bad)
-            raw = str(t[col][i])
+            raw = t[col][i]
             shown = "empty" if raw.strip() == "" else repr(raw)
             raise DataError(f"row {i + 2}: {col} must be a finite number (got {shown})", path)
         cols[col] = v
@@ -77,14 +77,11 @@ def read_prediction_arrays(path: str | Path, known_images: Iterable[str] | np.nd
             i = _first(bad)
             raise DataError(f"row {i + 2}: {name} ({float(b[i, lo])!r} > {float(b[i, hi])!r})", path)
     if known_images is not None and len(image):
-        known = np.unique(np.asarray(list(known_images) if not isinstance(known_images, np.ndarray)
-                                     else known_images, dtype=str))
-        pos = np.minimum(np.searchsorted(known, image), max(len(known) - 1, 0))
-        unknown = (known[pos] != image) if len(known) else np.ones(len(image), dtype=bool)
-        if unknown.any():
-            i = _first(unknown)
-            raise DataError(f"row {i + 2}: image {str(image[i])!r} is not in the labels", path)
-    return PredictionArrays(image=image.astype(str), score=score, boxes=b)
+        known = set(np.asarray(known_images).astype(str).tolist())
+        for i, name in enumerate(image):
+            if name not in known:
+                raise DataError(f"row {i + 2}: image {name!r} is not in the labels", path)
+    return PredictionArrays(image=np.array(image, dtype=str), score=score, boxes=b)
 
 
 def read_predictions(path: str | Path, known_images: Iterable[str] | None = None) -> pd.DataFrame:

@@ -65,30 +65,26 @@ class Prepared:
 
     def __init__(self, label_image: np.ndarray, label_boxes: np.ndarray, objectness: np.ndarray,
                  pred_image: np.ndarray, pred_score: np.ndarray, pred_boxes: np.ndarray) -> None:
-        label_image = np.asarray(label_image).astype(str)
-        pred_image = np.asarray(pred_image).astype(str)
-        uniq, first, inv = np.unique(label_image, return_index=True, return_inverse=True)
-        order = np.argsort(first, kind="stable")  # first-appearance order
-        rank = np.empty(len(uniq), dtype=np.int64)
-        rank[order] = np.arange(len(uniq))
-        self.images = uniq[order]
-        self.n_images = len(uniq)
+        label_names = np.asarray(label_image).astype(str).tolist()
+        pred_names = np.asarray(pred_image).astype(str).tolist()
+        index: dict[str, int] = {}
+        for name in label_names:  # first-appearance order
+            if name not in index:
+                index[name] = len(index)
+        self.images = np.array(list(index), dtype=str)
+        self.n_images = len(index)
+        rows = np.fromiter((index[n] for n in label_names), dtype=np.int64, count=len(label_names))
         obj = np.asarray(objectness, dtype=float)
         lbox = np.asarray(label_boxes, dtype=np.float64).reshape(-1, 4)
         pos_rows = (obj == 1) & np.isfinite(lbox).all(axis=1)
-        self.gt_image = rank[inv.reshape(-1)[pos_rows]]
+        self.gt_image = rows[pos_rows]
         self.gt_xywh = xyxy_to_xywh(lbox[pos_rows])
         self.pos_image = np.zeros(self.n_images, dtype=bool)
         self.pos_image[self.gt_image] = True
-        if len(pred_image):
-            where = np.minimum(np.searchsorted(uniq, pred_image), max(len(uniq) - 1, 0))
-            known = (uniq[where] == pred_image) if len(uniq) else np.zeros(len(pred_image), dtype=bool)
-            if not known.all():
-                i = int(np.flatnonzero(~known)[0])
-                raise DataError(f"prediction row {i + 2}: image {str(pred_image[i])!r} is not in the labels")
-            self.dt_image = rank[where]
-        else:
-            self.dt_image = np.zeros(0, dtype=np.int64)
+        self.dt_image = np.fromiter((index.get(n, -1) for n in pred_names), dtype=np.int64, count=len(pred_names))
+        if (self.dt_image < 0).any():
+            i = int(np.flatnonzero(self.dt_image < 0)[0])
+            raise DataError(f"prediction row {i + 2}: image {pred_names[i]!r} is not in the labels")
         self.dt_score = np.asarray(pred_score, dtype=np.float64)
         self.dt_xywh = xyxy_to_xywh(np.asarray(pred_boxes, dtype=np.float64).reshape(-1, 4))
 

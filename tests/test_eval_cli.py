@@ -213,6 +213,11 @@ LABEL_CASES = [
     "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\n\nb.png,NaN,,,,0\n",
     "image,xmin,ymin,xmax,ymax,objectness,source,ops\na.png,1,2,3,4,1,x/0001.png,hflip\nb.png,,,,,0,,\n",
     "image,xmin,ymin,xmax,ymax,objectness\na.png,abc,2,3,4,1\n",
+    'image,xmin,ymin,xmax,ymax,objectness\n"a,1.png",1,2,3,4,1\n"b.png",NA,null,,N/A,0\n',
+    "image,xmin,ymin,xmax,ymax,objectness\na.png, ,2,3,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,inf,4,1\n",
+    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1,extra\n",
+    "image,xmin,ymin,xmax,ymax,objectness\r\na.png,1,2,3,4,1\r\nNA,,,,,0\r\n",
     "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,2\n",
     "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,5,2,3,4,1\n",
     "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,4,1\n",
@@ -240,7 +245,10 @@ def test_label_arrays_match_read_labels(tmp_path, body):
     except DataError as exc:
         with pytest.raises(DataError) as ours:
             read_label_arrays(path)
-        assert str(ours.value) == str(exc)
+        if ",extra" in body:  # pandas reads the extra cell as an index column; ours names the row
+            assert "row 2 has 7 fields" in str(ours.value)
+        else:
+            assert str(ours.value) == str(exc)
         return
     arr = read_label_arrays(path)
     assert arr.image.tolist() == ref["image"].tolist()

@@ -169,8 +169,8 @@ def altitude_rows(labels: LabelArrays, predictions: PredictionArrays, frames_csv
     alt, bad = to_float(t["altitude_m"])
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise DataError(f"row {i + 2}: altitude_m is not a number ({str(t['altitude_m'][i])!r})", frames_csv)
-    by_frame = dict(zip(t["frame"].tolist(), alt.tolist(), strict=True))
+        raise DataError(f"row {i + 2}: altitude_m is not a number ({t['altitude_m'][i]!r})", frames_csv)
+    by_frame = dict(zip(t["frame"], alt.tolist(), strict=True))
     src = labels.image if labels.source is None else np.where(labels.source != "", labels.source, labels.image)
     stems = [Path(s.replace("\\", "/")).stem for s in src.tolist()]
     missing = [s for s in stems if s not in by_frame]
