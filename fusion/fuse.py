@@ -56,6 +56,7 @@ PLANE_THRESHOLD_M = 0.15
 PLANE_MIN_POINTS = 30
 PLANE_MIN_INLIERS = 0.2
 FAR_DEPTH_M = 1e4
+REGISTRATION_STEP = 8  # visual pixels between exactly solved points of the plane registration
 
 
 @dataclass(frozen=True)
@@ -159,6 +160,37 @@ def pixel_rays(cam: CameraModel) -> tuple[np.ndarray, np.ndarray]:
     return _RAYS[key]
 
 
+_GRIDS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]] = {}
+
+
+def coarse_rays(cam: CameraModel, step: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                       tuple[int, int]]:
+    """Rays of a coarse grid spanning the image corner to corner, and the maps that upsample it.
+
+    Returns xn, yn ((hs*ws,) normalized coordinates of grid points at u = j*(W-1)/(ws-1),
+    v = i*(H-1)/(hs-1)), gx, gy ((H, W) float32 grid coordinates of every pixel, for
+    ``cv2.remap`` with bilinear interpolation: exact at the grid points and the borders)
+    and the grid shape (hs, ws).
+    """
+    import cv2
+
+    key = (cam.width, cam.height, np.asarray(cam.K).tobytes(), np.asarray(cam.dist, float).tobytes(), step)
+    if key not in _GRIDS:
+        W, H = cam.width, cam.height
+        ws, hs = -(-(W - 1) // step) + 1, -(-(H - 1) // step) + 1
+        u, v = np.meshgrid(np.linspace(0, W - 1, ws), np.linspace(0, H - 1, hs))
+        pts = np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+        n = cv2.undistortPoints(pts, cam.K, cam.dist, None, None, None, crit).reshape(-1, 2)
+        gx = np.broadcast_to((np.arange(W) * ((ws - 1) / max(W - 1, 1))).astype(np.float32), (H, W))
+        gy = np.broadcast_to((np.arange(H) * ((hs - 1) / max(H - 1, 1))).astype(np.float32)[:, None], (H, W))
+        if len(_GRIDS) >= 2:
+            _GRIDS.clear()
+        _GRIDS[key] = (np.ascontiguousarray(n[:, 0]), np.ascontiguousarray(n[:, 1]), np.ascontiguousarray(gx),
+                       np.ascontiguousarray(gy), (hs, ws))
+    return _GRIDS[key]
+
+
 def fit_plane(points: np.ndarray, seed: int, iterations: int = 64,
               threshold: float = PLANE_THRESHOLD_M) -> tuple[np.ndarray, float] | None:
     """RANSAC plane n . p + d = 0 (|n| = 1) through (N, 3) points, refined by least squares on the inliers.
@@ -169,7 +201,7 @@ def fit_plane(points: np.ndarray, seed: int, iterations: int = 64,
     if n_pts < PLANE_MIN_POINTS:
         return None
     rng = np.random.default_rng(seed)
-    sample = points if n_pts <= 4000 else points[rng.choice(n_pts, 4000, replace=False)]
+    sample = points if n_pts <= 2000 else points[rng.choice(n_pts, 2000, replace=False)]
     tri = sample[rng.integers(0, sample.shape[0], (iterations, 3))]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norms = np.linalg.norm(normals, axis=1)
@@ -315,20 +347,32 @@ def fuse_frame(calib: Calibration, layout_root: Path, frame: str, altitude: floa
     lidar *= mask
 
     # thermal registered through the scene depth
-    xn, yn = pixel_rays(vis_cam)
     cam_pts = pj.transform_points(calib.T_visual_lidar, cloud.xyz) if len(cloud) else np.zeros((0, 3))
     cam_pts = cam_pts[cam_pts[:, 2] > pj.MIN_DEPTH]
     plane = fit_plane(cam_pts, frame_seed(frame))
     if plane is not None:
-        z = plane_depth(xn, yn, plane[0], plane[1])
-        plane_kind = "lidar"
+        normal, offset, plane_kind = plane[0], plane[1], "lidar"
     elif altitude is not None and np.isfinite(altitude) and altitude > 0:
-        z = plane_depth(xn, yn, np.array([0.0, 0.0, -1.0]), float(altitude))
-        plane_kind = "altitude"
+        normal, offset, plane_kind = np.array([0.0, 0.0, -1.0]), float(altitude), "altitude"
     else:
-        z = np.full(xn.shape, FAR_DEPTH_M)
-        plane_kind = "infinity"
-    if config.thermal_depth == "lidar" and len(cloud):
+        normal, offset, plane_kind = np.zeros(3), 0.0, "infinity"
+
+    def depth_of(xn: np.ndarray, yn: np.ndarray) -> np.ndarray:
+        if plane_kind == "infinity":
+            return np.full(xn.shape, FAR_DEPTH_M)
+        return plane_depth(xn, yn, normal, offset)
+
+    per_pixel = config.thermal_depth == "lidar" and len(cloud) > 0
+    if not per_pixel:
+        # a plane maps visual pixels to thermal pixels smoothly: solve it on a grid every
+        # REGISTRATION_STEP pixels and interpolate bilinearly (see docs/fusion.md for the error)
+        xs, ys, gx, gy, (hs, ws) = coarse_rays(vis_cam, REGISTRATION_STEP)
+        mx, my = thermal_maps(calib, depth_of(xs, ys), xs, ys)
+        map_x = cv2.remap(mx.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        map_y = cv2.remap(my.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    else:
+        xn, yn = pixel_rays(vis_cam)
+        z = depth_of(xn, yn)
         full = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, vis_cam.K, vis_cam.dist, vis_cam.width,
                                 vis_cam.height)
         pix, win = pj.zbuffer(full.uv, full.depth, vis_cam.width, vis_cam.height)
@@ -340,10 +384,11 @@ def fuse_frame(calib: Calibration, layout_root: Path, frame: str, altitude: floa
                                   borderType=cv2.BORDER_CONSTANT, borderValue=float("inf")).ravel()
         has = np.isfinite(depth_img)
         z = np.where(has, depth_img.astype(np.float64), z)
-    map_x, map_y = thermal_maps(calib, z, xn, yn)
-    registered = cv2.remap(thermal, map_x.reshape(vis_cam.height, vis_cam.width),
-                           map_y.reshape(vis_cam.height, vis_cam.width), cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        map_x, map_y = thermal_maps(calib, z, xn, yn)
+        map_x = map_x.reshape(vis_cam.height, vis_cam.width)
+        map_y = map_y.reshape(vis_cam.height, vis_cam.width)
+    registered = cv2.remap(thermal, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                           borderValue=0.0)
     thermal8 = np.clip(np.rint(fit.apply(registered) * 255.0), 0, 255).astype(np.uint8)
     visual8 = fit.apply(visual)
     fused = np.dstack([visual8, thermal8, lidar])
