@@ -126,7 +126,7 @@ def predict_capture(
         preds = predict_dataset(model, fused, None, disable, device, onnx, batch)
     m = make_fit(calib.visual.width, calib.visual.height, size, fit)
     w, h = calib.visual.width, calib.visual.height
-    xyxy = preds[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64)
+    xyxy = preds[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64).copy()
     xyxy[:, [0, 2]] = np.clip((xyxy[:, [0, 2]] - m.ox) / m.sx, 0, w)
     xyxy[:, [1, 3]] = np.clip((xyxy[:, [1, 3]] - m.oy) / m.sy, 0, h)
     frames = pd.read_csv(layout.frames, dtype={"frame": str})

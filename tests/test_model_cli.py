@@ -152,3 +152,22 @@ def test_bench_onnx_runtime_figures():
                     warmup=0)
     assert res["vital"]["onnx_latency_ms"] > 0 and res["vital"]["onnx_throughput_ips"] > 0
     assert "vit_b16" not in res
+
+
+def test_predict_capture_writes_detections(cli, trained, tmp_path):
+    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+
+    _, ckpt = trained
+    cap = tmp_path / "capture"
+    generate_capture(cap, SynthConfig(frames=3, seed=4, visual_size=(240, 180)), workers=1)
+    out = tmp_path / "detections.csv"
+    code, _, err = cli("predict", "--model", ckpt, "--capture", cap, "--out", out)
+    assert code == 0, err
+    det = pd.read_csv(out, dtype={"frame": str})
+    frames = pd.read_csv(cap / "frames.csv", dtype={"frame": str})
+    assert list(det.columns) == ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
+    assert list(det["frame"]) == list(frames["frame"])
+    np.testing.assert_allclose(det["altitude_m"], frames["altitude_m"], atol=1e-6)
+    assert (det[["xmin", "xmax"]] >= 0).all().all() and (det[["xmin", "xmax"]] <= 240).all().all()
+    assert (det[["ymin", "ymax"]] >= 0).all().all() and (det[["ymin", "ymax"]] <= 180).all().all()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".predict-fuse")]
