@@ -10,7 +10,10 @@ labels.csv and predictions.csv, then times as whole subprocesses, interleaved:
   COCOeval(bbox).evaluate/accumulate/summarize and prints AP50 and AP50:95.
 
 Prints the median wall time of each, the speedup, checks the AP values agree to
-1e-6, and writes benchmarks/results/eval.json.
+1e-6, and writes benchmarks/results/eval.json. It also times the COCO mode
+(``artuga eval --coco-gt gt.json --coco-dt dt.json --json`` vs pycocotools' own
+COCO()/loadRes()/COCOeval on the same data written as COCO JSON, all 12 stats
+checked to 1e-10).
 
     .venv/bin/python benchmarks/bench_eval.py [--images 10000] [--repeats 3] [--seed 0]
 """
@@ -66,6 +69,42 @@ with contextlib.redirect_stdout(io.StringIO()):
     ev.summarize()
 print(json.dumps({"ap50": float(ev.stats[1]), "ap50_95": float(ev.stats[0])}))
 '''
+
+# COCO mode: the same data as COCO files, read by pycocotools itself.
+PYCOCO_JSON_SCRIPT = r'''
+import contextlib, io, json, sys
+from pycocotools.coco import COCO
+from pycocotools.cocoeval import COCOeval
+
+with contextlib.redirect_stdout(io.StringIO()):
+    coco = COCO(sys.argv[1])
+    res = coco.loadRes(sys.argv[2])
+    ev = COCOeval(coco, res, "bbox")
+    ev.evaluate()
+    ev.accumulate()
+    ev.summarize()
+keys = ["AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl"]
+print(json.dumps(dict(zip(keys, map(float, ev.stats)))))
+'''
+
+
+def write_coco(folder: Path, lp: Path, pp: Path) -> tuple[Path, Path]:
+    """The documented conversion (images 1.. in labels order, area = w*h) as gt.json / dt.json."""
+    labels = pd.read_csv(lp, dtype={"image": str})
+    preds = pd.read_csv(pp, dtype={"image": str})
+    ids = {n: i + 1 for i, n in enumerate(pd.unique(labels["image"]))}
+    anns = []
+    for r in labels.itertuples():
+        if r.objectness == 1:
+            w, h = r.xmax - r.xmin, r.ymax - r.ymin
+            anns.append({"id": len(anns) + 1, "image_id": ids[r.image], "category_id": 1,
+                         "bbox": [r.xmin, r.ymin, w, h], "area": w * h, "iscrowd": 0})
+    gt = {"images": [{"id": i} for i in ids.values()], "categories": [{"id": 1}], "annotations": anns}
+    dts = [{"image_id": ids[r.image], "category_id": 1, "score": r.score,
+            "bbox": [r.xmin, r.ymin, r.xmax - r.xmin, r.ymax - r.ymin]} for r in preds.itertuples()]
+    (folder / "gt.json").write_text(json.dumps(gt))
+    (folder / "dt.json").write_text(json.dumps(dts))
+    return folder / "gt.json", folder / "dt.json"
 
 
 def make_data(folder: Path, n_images: int, seed: int) -> tuple[Path, Path, int]:
@@ -125,8 +164,14 @@ def main() -> None:
         ours_cmd = [sys.executable, "-m", "artuga", "eval", "--labels", str(lp), "--predictions", str(pp),
                     "--json"]
         ref_cmd = [sys.executable, str(script), str(lp), str(pp)]
+        gp, dp = write_coco(folder, lp, pp)
+        json_script = folder / "pycoco_json.py"
+        json_script.write_text(PYCOCO_JSON_SCRIPT)
+        coco_cmd = [sys.executable, "-m", "artuga", "eval", "--coco-gt", str(gp), "--coco-dt", str(dp), "--json"]
+        coco_ref_cmd = [sys.executable, str(json_script), str(gp), str(dp)]
         ours_t, ref_t, ours_cpu, ref_cpu = [], [], [], []
-        ours = ref = {}
+        coco_t, coco_ref_t = [], []
+        ours = ref = coco = coco_ref = {}
         for _ in range(args.repeats):  # interleaved, so load changes hit both
             t, ours = timed(ours_cmd)
             ours_t.append(t)
@@ -134,6 +179,11 @@ def main() -> None:
             t, ref = timed(ref_cmd)
             ref_t.append(t)
             ref_cpu.append(_CPU[-1])
+            t, coco = timed(coco_cmd)
+            coco_t.append(t)
+            t, coco_ref = timed(coco_ref_cmd)
+            coco_ref_t.append(t)
+    coco_diff = max(abs(coco[k] - coco_ref[k]) for k in coco_ref)
     d50 = abs(ours["ap50"] - ref["ap50"])
     d5095 = abs(ours["ap50_95"] - ref["ap50_95"])
     result = {
@@ -147,6 +197,14 @@ def main() -> None:
         "ap50": ours["ap50"], "ap50_95": ours["ap50_95"],
         "pycocotools_ap50": ref["ap50"], "pycocotools_ap50_95": ref["ap50_95"],
         "max_abs_ap_difference": max(d50, d5095), "ap_agree_1e-6": max(d50, d5095) <= 1e-6,
+        "coco_mode": {
+            "benchmark": "artuga eval --coco-gt --coco-dt --json vs pycocotools COCO()/loadRes/COCOeval "
+                         "on the same data as COCO JSON (whole processes)",
+            "artuga_s": statistics.median(coco_t), "pycocotools_s": statistics.median(coco_ref_t),
+            "artuga_runs_s": coco_t, "pycocotools_runs_s": coco_ref_t,
+            "speedup": statistics.median(coco_ref_t) / statistics.median(coco_t),
+            "max_abs_stat_difference": coco_diff, "stats": coco,
+        },
         "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
         "note": "wall-clock medians of interleaved runs on a shared machine; rerun for clean figures",
     }
@@ -160,6 +218,10 @@ def main() -> None:
     print(f"  AP50    {ours['ap50']:.12f} vs {ref['ap50']:.12f}")
     print(f"  AP50:95 {ours['ap50_95']:.12f} vs {ref['ap50_95']:.12f}")
     print(f"  max |AP difference|         : {result['max_abs_ap_difference']:.2e}")
+    cm = result["coco_mode"]
+    print(f"COCO mode (same data as gt.json/dt.json): artuga {cm['artuga_s']:.3f} s, pycocotools "
+          f"{cm['pycocotools_s']:.3f} s, speedup {cm['speedup']:.1f}x, "
+          f"max |stat difference| {coco_diff:.2e} over the 12 stats")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(ROOT))
     from artuga.io import write_text_atomic
@@ -168,6 +230,8 @@ def main() -> None:
     print(f"wrote {args.out}")
     if not result["ap_agree_1e-6"]:
         raise SystemExit("AP values differ from pycocotools by more than 1e-6")
+    if coco_diff > 1e-10:
+        raise SystemExit("COCO-mode stats differ from pycocotools by more than 1e-10")
 
 
 if __name__ == "__main__":

@@ -51,11 +51,12 @@ def read_table(path: str | Path, empty_message: str = "file is empty") -> tuple[
     header = [h.strip() for h in rows[0]]
     width = len(header)
     body = rows[1:]
-    for i, r in enumerate(body):
-        if len(r) != width:
+    if set(map(len, body)) - {width}:
+        for i, r in enumerate(body):
             if len(r) > width:
                 raise DataError(f"cannot parse CSV (row {i + 2} has {len(r)} fields, the header {width})", path)
-            body[i] = r + [""] * (width - len(r))
+            if len(r) < width:
+                body[i] = r + [""] * (width - len(r))
     if body:
         cols = list(zip(*body, strict=True))
         return header, {name: list(cols[j]) for j, name in enumerate(header)}
