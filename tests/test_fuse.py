@@ -281,6 +281,13 @@ def test_real_synth_capture(cli, tmp_path: Path) -> None:
     cap = tmp_path / "synth"
     code, _, err = cli("synth", "--out", cap, "--frames", "2", "--seed", "3", "--resolution", "320x240")
     assert code == 0, err
+    # the simulator's binary PCD reads the same with our decoder and with open3d's tensor API
+    from artuga.fusion.clouds import read_cloud, read_cloud_open3d
+
+    ours, ref = read_cloud(cap / "lidar/000000.pcd"), read_cloud_open3d(cap / "lidar/000000.pcd")
+    assert len(ours) > 1000
+    np.testing.assert_array_equal(ours.xyz, ref.xyz)
+    np.testing.assert_array_equal(ours.intensity, ref.intensity)
     out = tmp_path / "ds"
     code, stdout, err = cli("fuse", "--capture", cap, "--out", out, "--json")
     assert code == 0, err
