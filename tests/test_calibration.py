@@ -278,3 +278,32 @@ def test_cli_intrinsics_too_few_views(cli, tmp_path: Path) -> None:
     code, _, err = cli("calibrate", "intrinsics", "--images", str(tmp_path / "*.nothing"), "--square", "0.02",
                        "--out", out)
     assert code == 1 and "no file matches" in err
+
+
+def test_cli_intrinsics_charuco_on_rendered_views(cli, tmp_path: Path) -> None:
+    """ChArUco views rendered with a known pinhole camera (warpPerspective of the board image)."""
+    import cv2
+
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    board = cv2.aruco.CharucoBoard((7, 5), 0.04, 0.03, dictionary)
+    scale = 5000.0  # board image pixels per metre
+    board_img = board.generateImage((int(7 * 0.04 * scale), int(5 * 0.04 * scale)), marginSize=0)
+    K = np.array([[800.0, 0, 319.5], [0, 800, 239.5], [0, 0, 1]])
+    to_metres = np.array([[1 / scale, 0, 0.5 / scale], [0, 1 / scale, 0.5 / scale], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+    for i in range(8):
+        R = cv2.Rodrigues(np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.4, 0.4), rng.uniform(-0.2, 0.2)]))[0]
+        t = np.array([0, 0, rng.uniform(0.38, 0.5)]) - R @ np.array([0.14, 0.10, 0])
+        H = K @ np.c_[R[:, 0], R[:, 1], t] @ to_metres
+        view = cv2.warpPerspective(board_img, H, (640, 480), flags=cv2.INTER_AREA, borderValue=200)
+        cv2.imwrite(str(tmp_path / f"view{i}.png"), view)
+    cv2.imwrite(str(tmp_path / "view9_blank.png"), np.full((480, 640), 200, np.uint8))
+    code, stdout, err = cli("calibrate", "intrinsics", "--images", str(tmp_path / "view*.png"), "--board", "7x5",
+                            "--square", "0.04", "--charuco", "0.03", "--out", tmp_path / "cam.yaml", "--json")
+    assert code == 0, err
+    result = json.loads(stdout)
+    assert len(result["views"]) == 8 and result["dropped"][0]["image"] == "view9_blank.png"
+    assert result["board"]["type"] == "charuco" and result["rms_px"] < 0.5
+    Kc = np.array(result["K"])
+    assert abs(Kc[0, 0] / 800 - 1) < 0.01 and abs(Kc[1, 1] / 800 - 1) < 0.01
+    assert abs(Kc[0, 2] - 319.5) < 10 and abs(Kc[1, 2] - 239.5) < 10
