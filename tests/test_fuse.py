@@ -295,3 +295,29 @@ def test_real_synth_capture(cli, tmp_path: Path) -> None:
     assert report["fused"] == 2 and report["skipped"] == 0
     img = _read(out / "images/000000.png")
     assert img.shape == (160, 160, 3) and all(img[20:140, :, c].std() > 1 for c in range(3))
+
+
+def test_other_inputs_grey_visual_8bit_thermal_bin_cloud_no_frames_csv(cli, capture: Path, tmp_path: Path) -> None:
+    from artuga.fusion.clouds import read_cloud, write_kitti_bin
+
+    for p in sorted((capture / "visual").glob("*.png")):
+        cv2.imwrite(str(p), cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2GRAY))
+    for p in sorted((capture / "thermal").glob("*.png")):
+        t = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(p), ((t.astype(float) / 100 - 273.15) / 60 * 255).astype(np.uint8))
+    for p in sorted((capture / "lidar").glob("*.pcd")):
+        c = read_cloud(p)
+        write_kitti_bin(p.with_suffix(".bin"), c.xyz, c.intensity)
+        p.unlink()
+    (capture / "frames.csv").unlink()
+    (capture / "ground_truth.csv").unlink()
+    out = tmp_path / "ds"
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--size", "200", "--json")
+    assert code == 0, err
+    assert "ground_truth.csv not found" in err
+    labels = pd.read_csv(out / "labels.csv")
+    assert len(labels) == 3 and (labels["objectness"] == 0).all()
+    img = _read(out / "images/000000.png")
+    hot = round((315 - 273.15) / 60 * 255)
+    assert np.abs(img[25 + 68: 25 + 81, 87:112, 1].astype(int) - hot).max() <= 2
+    assert img[25 + 68: 25 + 81, 87:112, 2].min() >= 240
