@@ -553,15 +553,20 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
     truth = read_ground_truth(root)
 
     fingerprint = config_fingerprint(config, root)
+    r_out, r_root = out.resolve(), root.resolve()
+    if r_out == r_root or r_out in r_root.parents or r_root in r_out.parents:
+        raise OutputError("the output folder must not contain, or be inside, the capture", out)
     if out.exists() and not out.is_dir():
         raise OutputError("exists and is not a folder", out)
     if out.is_dir() and any(out.iterdir()):
         previous = read_json(out / CONFIG_NAME)
+        if previous is None:
+            # never delete a folder we did not write, even with --overwrite
+            raise OutputError("folder is not empty and is not an artuga fuse output (choose another --out)", out)
         if previous != fingerprint:
             if not overwrite:
-                why = "was fused from another capture or with other options" if previous is not None \
-                    else "is not empty and is not an artuga fuse output"
-                raise OutputError(f"folder {why} (use --overwrite to replace it)", out)
+                raise OutputError("folder was fused from another capture or with other options (use --overwrite "
+                                  "to replace it)", out)
             shutil.rmtree(out)
     (out / "images").mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / CONFIG_NAME, json.dumps(fingerprint, indent=2) + "\n")

@@ -321,3 +321,17 @@ def test_other_inputs_grey_visual_8bit_thermal_bin_cloud_no_frames_csv(cli, capt
     hot = round((315 - 273.15) / 60 * 255)
     assert np.abs(img[25 + 68: 25 + 81, 87:112, 1].astype(int) - hot).max() <= 2
     assert img[25 + 68: 25 + 81, 87:112, 2].min() >= 240
+
+
+def test_output_folder_guards(cli, capture: Path, tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "keep.txt").write_text("mine")
+    for extra in ([], ["--overwrite"]):
+        code, _, err = cli("fuse", "--capture", capture, "--out", other, *extra)
+        assert code == 1 and "not an artuga fuse output" in err
+    assert (other / "keep.txt").read_text() == "mine"
+    code, _, err = cli("fuse", "--capture", capture, "--out", capture / "ds", "--overwrite")
+    assert code == 1 and "inside" in err and not (capture / "ds").exists()
+    code, _, err = cli("fuse", "--capture", capture, "--out", capture, "--overwrite")
+    assert code == 1 and (capture / "calibration.yaml").exists()

@@ -340,3 +340,5 @@ def test_cli_usage_errors(cli, tmp_path: Path) -> None:
     assert cli(*base, "--bits", "12")[0] == 2
     assert cli(*base, "--image", tmp_path / "x.png", "--image-size", "64x48")[0] == 2
     assert cli(*base, "--camera", "thermal")[0] == 1  # no thermal camera in this calibration
+    code, _, err = cli("project", "--calibration", calib, "--cloud", tmp_path / "c.pcd", "--out", calib)
+    assert code == 2 and "overwrite an input" in err and calib.read_text().startswith("T_visual_lidar")

@@ -62,9 +62,10 @@ def project(
         raise UsageError("--max-range and --intensity-max must be positive")
     if camera not in ("visual", "thermal"):
         raise UsageError("--camera must be visual or thermal")
+    inputs = [p.resolve() for p in (image, cloud, calibration) if p is not None]
     for target in (out, points, overlay):
-        if target is not None and image is not None and target.resolve() == image.resolve():
-            raise UsageError(f"{target} would overwrite the input image")
+        if target is not None and target.resolve() in inputs:
+            raise UsageError(f"{target} would overwrite an input file")
     calib = load_calibration(calibration)
     try:
         cam, T = pj.lidar_to_camera(calib, camera)
