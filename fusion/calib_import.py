@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 from artuga.errors import DataError
 from artuga.fusion.calibration import (
+    ROTATION_TOL,
     Calibration,
     CameraModel,
     calibration_from_dict,
@@ -115,7 +116,7 @@ def calibration_from_kitti(path: str | Path, width: int, height: int, camera: st
     if P[0, 0] <= 0 or P[1, 1] <= 0 or abs(P[2, 2] - 1) > 1e-9 or lower > 1e-9:
         raise DataError(f"{camera} must be [[fx,0,cx,a],[0,fy,cy,b],[0,0,1,c]]", path)
     for key, M in ((R0_key, R0), (tr_key, Tr[:, :3])):
-        if np.abs(M @ M.T - np.eye(3)).max() > 1e-4 or abs(np.linalg.det(M) - 1) > 1e-4:
+        if np.abs(M @ M.T - np.eye(3)).max() > ROTATION_TOL or abs(np.linalg.det(M) - 1) > ROTATION_TOL:
             raise DataError(f"{key}: rotation block is not a rotation (R R^T != I or det R != 1)", path)
     K, T = kitti_to_transform(P, R0, Tr)
     d = {"visual": {"width": width, "height": height, "K": K.tolist(), "dist": [0.0] * 5},
