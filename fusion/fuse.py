@@ -633,6 +633,16 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
     write_text_atomic(out / SKIPPED_NAME, "frame,reason\n" + "".join(
         f"{r.frame},\"{r.reason.replace(chr(34), chr(39))}\"\n" for r in skipped))
     labels = pd.DataFrame(rows, columns=LABEL_COLUMNS)
+    previous_labels = out / "labels.csv"
+    if previous_labels.is_file():  # a resumed run keeps the split `artuga split` assigned
+        try:
+            old = pd.read_csv(previous_labels, dtype={"image": str, "split": str})
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError):
+            old = None
+        if old is not None and "split" in old.columns and "image" in old.columns:
+            split = dict(zip(old["image"], old["split"], strict=True))
+            labels["split"] = [split.get(i, "train") if isinstance(split.get(i), str) else "train"
+                               for i in labels["image"]]
     write_labels(out / "labels.csv", labels)
     counts = {"images": len(rows), "positives": int(sum(r["objectness"] for r in rows)),
               "negatives": int(sum(1 - r["objectness"] for r in rows)), "skipped": len(skipped)}

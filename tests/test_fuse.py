@@ -196,6 +196,12 @@ def test_resume_skips_finished_frames_and_redoes_broken_ones(cli, capture: Path,
     assert report["resumed"] == 1 and report["fused"] == 2
     again = {p.name: p.read_bytes() for p in (out / "images").iterdir()}
     assert again == first
+    # a split assigned in between survives a resumed run
+    labels = pd.read_csv(out / "labels.csv")
+    labels["split"] = ["train", "val", "test"]
+    labels.to_csv(out / "labels.csv", index=False)
+    assert cli("fuse", "--capture", capture, "--out", out)[0] == 0
+    assert list(pd.read_csv(out / "labels.csv")["split"]) == ["train", "val", "test"]
     # other options on the same folder: refused, then replaced with --overwrite
     code, _, err = cli("fuse", "--capture", capture, "--out", out, "--size", "96")
     assert code == 1 and "--overwrite" in err
