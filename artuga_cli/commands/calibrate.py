@@ -178,4 +178,7 @@ def register(app: typer.Typer) -> None:
     calibrate_app.command("export", help=(export_cmd.__doc__ or "") + "\n\n" + EXPORT_EXAMPLES)(export_cmd)
     calibrate_app.command("intrinsics",
                           help=(intrinsics_cmd.__doc__ or "") + "\n\n" + INTRINSICS_EXAMPLES)(intrinsics_cmd)
+    from artuga.commands.calibrate_extrinsics import register_in as register_extrinsics  # issue 3 item 3
+
+    register_extrinsics(calibrate_app)
     app.add_typer(calibrate_app, name="calibrate")
