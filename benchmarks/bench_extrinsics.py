@@ -1,0 +1,118 @@
+"""Benchmark `artuga calibrate extrinsics` on a `synth --calibration` capture.
+
+Simulates a calibration capture (default 40 views of the ArTuga pad, default rig with its
+noise), solves T_visual_lidar and T_visual_thermal with the real command (subprocess, so
+start-up counts) and reports the rotation / translation errors against the simulator's
+calibration_truth.yaml, the nominal (as-mounted) start, the run time, and how the error
+falls with the number of views (subsets of the same capture, in-process).
+
+Target (issue 3): rotation within 0.5 degree, translation within 2 cm.
+
+    .venv/bin/python benchmarks/bench_extrinsics.py [--views 40] [--seed 0] [--subsets 5,10,20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import machine_info, write_result  # noqa: E402
+
+TARGET_ROT_DEG = 0.5
+TARGET_TRANS_M = 0.02
+KEYS = ("T_visual_lidar", "T_visual_thermal")
+
+
+def _subset(src: Path, dst: Path, frames: list[str]) -> None:
+    """A capture folder holding only ``frames`` (symlinks to the originals)."""
+    for sub in ("visual", "thermal", "lidar"):
+        (dst / sub).mkdir(parents=True)
+        for f in frames:
+            for p in (src / sub).glob(f"{f}.*"):
+                os.symlink(p, dst / sub / p.name)
+    shutil.copy(src / "calibration.yaml", dst / "calibration.yaml")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--views", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--subsets", default="5,10,20")
+    args = ap.parse_args()
+    from artuga.fusion.calibration import load_calibration
+    from artuga.fusion.extrinsics import calibrate_extrinsics, transform_error
+
+    artuga = str(Path(sys.executable).with_name("artuga"))
+    tmp = Path(tempfile.mkdtemp(prefix="bench_extrinsics_"))
+    try:
+        cap = tmp / "cap"
+        t0 = time.perf_counter()
+        subprocess.run([artuga, "synth", "--out", str(cap), "--frames", str(args.views), "--seed", str(args.seed),
+                        "--calibration", "--workers", str(args.workers), "--quiet"], check=True)
+        synth_s = time.perf_counter() - t0
+        truth = load_calibration(cap / "calibration_truth.yaml")
+        nominal = load_calibration(cap / "calibration.yaml")
+        t0 = time.perf_counter()
+        proc = subprocess.run([artuga, "calibrate", "extrinsics", "--capture", str(cap), "--out",
+                               str(tmp / "solved.yaml"), "--truth", str(cap / "calibration_truth.yaml"), "--json",
+                               "--quiet"], check=True, capture_output=True, text=True)
+        solve_s = time.perf_counter() - t0
+        report = json.loads(proc.stdout)
+        full = {"views": args.views, "views_thermal": report["views_thermal"], "views_lidar": report["views_lidar"],
+                "seconds": round(solve_s, 2), "seconds_per_view": round(solve_s / args.views, 3),
+                "visual_rms_px": round(report["visual_rms_px"], 4),
+                "thermal_rms_px": round(report["thermal_rms_px"], 4),
+                "lidar_plane_rms_m": round(report["lidar_plane_rms_m"], 5)}
+        for key in KEYS:
+            full[key] = report[f"{key}_error"]
+            r, t = transform_error(getattr(nominal, key), getattr(truth, key))
+            full[f"{key}_nominal_error"] = {"rotation_deg": round(r, 4), "translation_m": round(t, 5)}
+        full["meets_target"] = all(full[k]["rotation_deg"] <= TARGET_ROT_DEG
+                                   and full[k]["translation_m"] <= TARGET_TRANS_M for k in KEYS)
+        frames = sorted(p.stem for p in (cap / "visual").glob("*.png"))
+        subsets = []
+        for n in (int(v) for v in args.subsets.split(",") if v):
+            if n >= len(frames):
+                continue
+            sub = tmp / f"sub{n}"
+            _subset(cap, sub, frames[:n])
+            t0 = time.perf_counter()
+            res = calibrate_extrinsics(sub)
+            row = {"views": n, "seconds": round(time.perf_counter() - t0, 2)}
+            for key in KEYS:
+                r, t = transform_error(getattr(res.calibration, key), getattr(truth, key))
+                row[key] = {"rotation_deg": round(r, 4), "translation_m": round(t, 5)}
+            subsets.append(row)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def line(label: str, row: dict) -> str:
+        parts = [f"{k.replace('T_visual_', '')}: {row[k]['rotation_deg']:.3f} deg "
+                 f"{row[k]['translation_m'] * 100:.2f} cm" for k in KEYS]
+        return f"{label:>22}  " + "   ".join(parts)
+
+    print(f"synth --calibration {args.views} views: {synth_s:.1f} s; calibrate extrinsics: {solve_s:.1f} s "
+          f"({full['views_thermal']} thermal / {full['views_lidar']} LiDAR views used)")
+    print(line("nominal start", {k: full[f"{k}_nominal_error"] for k in KEYS}))
+    for row in subsets:
+        print(line(f"{row['views']} views", row))
+    print(line(f"{args.views} views (CLI)", full))
+    print(f"target {TARGET_ROT_DEG} deg / {TARGET_TRANS_M * 100:.0f} cm: {'met' if full['meets_target'] else 'MISSED'}")
+    out = write_result("extrinsics", {"benchmark": "artuga calibrate extrinsics", "seed": args.seed,
+                                      "target": {"rotation_deg": TARGET_ROT_DEG, "translation_m": TARGET_TRANS_M},
+                                      "synth_seconds": round(synth_s, 2), "full": full, "subsets": subsets,
+                                      "machine": machine_info()})
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
