@@ -41,11 +41,21 @@ Examples:
 
   artuga eval --coco-gt instances_val2014.json --coco-dt results.json --json
 
+  artuga eval --model runs/train/exp/best.pt --data dataset --split test --disable lidar
+
+  artuga eval --model runs/train/exp/best.pt --data dataset_test --split all --ablation --out runs/eval/ablation
+
+  artuga eval --model runs/train/exp/best.pt --data dataset --weather --seed 0 --json
+
 """ + (
     "With --labels/--predictions, --json prints n_images, n_positive, tpr, tnr, recall, precision, f1, "
     "ap50, ap50_95, acc_obj, acc_box, acc, tp, fp, fn (and \"altitude\": [...] with --altitude).\n\n"
     "With --coco-gt/--coco-dt it prints the 12 COCOeval bbox stats AP, AP50, AP75, APs, APm, APl, "
-    "AR1, AR10, AR100, ARs, ARm, ARl. See docs/metrics.md for the exact definitions.\n")
+    "AR1, AR10, AR100, ARs, ARm, ARl. See docs/metrics.md for the exact definitions.\n\n"
+    "With --model/--data the model runs on the split (with --disable: those channels zeroed) and "
+    "--out is a folder (default runs/eval/exp, ablation or weather) that receives metrics|ablation|weather"
+    ".csv/.md/.json, predictions, pr_curve.png, f1_confidence.png and samples.png; --json prints the flat "
+    "metrics object, or {\"rows\": [...]} with --ablation/--weather. See docs/eval.md.\n")
 
 COCO_DESCRIPTIONS = [
     ("AP", "AP   IoU 0.50:0.95  area all     maxDets 100"),
@@ -248,7 +258,9 @@ def eval_(
                                 help="acc_obj = alpha*TPR + (1-alpha)*TNR (paper, Training)."),
     acc_weight: float = typer.Option(0.5, "--acc-weight", min=0.0, max=1.0,
                                      help="acc = w*acc_box + (1-w)*acc_obj (paper's w_acc)."),
-    split: str | None = typer.Option(None, "--split", help="Only images of this split (train, val, test)."),
+    split: str | None = typer.Option(None, "--split",
+                                     help="Only images of this split: train, val, test or all (with --model the "
+                                     "default is test, or all when there is no test split)."),
     altitude: Path | None = typer.Option(None, "--altitude", metavar="FRAMES_CSV",
                                          help="frames.csv with altitude_m: also break the metrics down by "
                                          "altitude band."),
@@ -256,23 +268,59 @@ def eval_(
                                      help="Altitude band edges e.g. 0,2,4,8 (default: quartiles)."),
     plots: Path | None = typer.Option(None, "--plots", metavar="DIR",
                                       help="Also write DIR/pr_curve.png and DIR/f1_confidence.png."),
-    out: Path | None = typer.Option(None, "--out", metavar="STEM",
-                                    help="Also write STEM.csv, STEM.md and STEM.json with the table rows."),
+    out: Path | None = typer.Option(None, "--out", metavar="STEM|DIR",
+                                    help="Also write STEM.csv, STEM.md and STEM.json with the table rows "
+                                    "(with --model: the output folder)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object with the metrics on stdout."),
+    model: Path | None = typer.Option(None, "--model", metavar="CKPT",
+                                      help="Run this ViTAL checkpoint (artuga train's best.pt) on --data."),
+    data: Path | None = typer.Option(None, "--data", metavar="DIR", help="Fused dataset folder for --model."),
+    disable: str | None = typer.Option(None, "--disable", metavar="MODALITIES",
+                                       help="Zero these channels before inference: visual, thermal, lidar "
+                                       "(comma-separated)."),
+    ablation: bool = typer.Option(False, "--ablation",
+                                  help="Run the paper's seven modality combinations (Table II)."),
+    weather: bool = typer.Option(False, "--weather",
+                                 help="Run the paper's weather restrictions (Table III) with artuga augment's "
+                                 "transforms."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the --weather transforms (same seed, same numbers)."),
+    batch: int = typer.Option(64, "--batch", min=1, help="Inference batch size (--model)."),
+    device: str = typer.Option("auto", "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps (--model)."),
+    samples: int = typer.Option(4, "--samples", min=0,
+                                help="Images per condition in samples.png (--model; 0: no figure)."),
+    threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (--model; default: "
+                                       "torch's)."),
 ) -> None:
     """Evaluate detections: TPR, TNR, recall, precision, F1, AP50, AP50:95 (SPEC 3), or COCO's 12 stats."""
     from artuga.metrics.tables import json_safe, write_tables
 
     csv_mode = labels is not None or predictions is not None
     coco_mode = coco_gt is not None or coco_dt is not None
+    if model is not None or data is not None:
+        from artuga.commands.eval_model import ModelEvalOptions, run_model_eval
+
+        if csv_mode or coco_mode:
+            raise UsageError("--model/--data do not go with --labels/--predictions or --coco-gt/--coco-dt")
+        if model is None or data is None:
+            raise UsageError("--model and --data go together")
+        if plots is not None:
+            raise UsageError("--plots applies to --labels/--predictions (with --model the figures go to --out)")
+        run_model_eval(ModelEvalOptions(model, data, split, disable, ablation, weather, out, as_json, seed, batch,
+                                        device, samples, threads, altitude, bands),
+                       EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight))
+        return
+    if disable is not None or ablation or weather:
+        raise UsageError("--disable, --ablation and --weather need --model CKPT --data DIR")
     if csv_mode == coco_mode:
-        raise UsageError("give either --labels and --predictions, or --coco-gt and --coco-dt")
+        raise UsageError("give either --labels and --predictions, --coco-gt and --coco-dt, or --model and --data")
     if csv_mode and (labels is None or predictions is None):
         raise UsageError("--labels and --predictions go together")
     if coco_mode and (coco_gt is None or coco_dt is None):
         raise UsageError("--coco-gt and --coco-dt go together")
-    if split is not None and split not in ("train", "val", "test"):
-        raise UsageError(f"--split must be train, val or test (got {split!r})")
+    if split is not None and split not in ("train", "val", "test", "all"):
+        raise UsageError(f"--split must be train, val, test or all (got {split!r})")
+    if split == "all":
+        split = None
     if coco_mode and (split is not None or altitude is not None or plots is not None):
         raise UsageError("--split, --altitude and --plots apply to --labels/--predictions only")
     if bands is not None and altitude is None:
