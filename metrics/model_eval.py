@@ -79,8 +79,8 @@ def parse_disable(text: str | None) -> tuple[str, ...]:
     """'lidar,thermal' -> ('thermal', 'lidar') (paper order, duplicates dropped); UsageError on unknown names."""
     if text is None:
         return ()
-    names = [t.strip().lower() for t in text.split(",")]
-    if not any(names):
+    names = [t.strip().lower() for t in text.split(",") if t.strip()]
+    if not names:
         raise UsageError(f"--disable needs modality names ({', '.join(MODALITIES)}), got {text!r}")
     bad = [n for n in names if n not in MODALITIES]
     if bad:
