@@ -37,6 +37,7 @@ COMMAND_MODULES = [
     "artuga.commands.eval",
     "artuga.commands.bench",
     "artuga.commands.export",
+    "artuga.commands.pipeline",
 ]
 
 app = typer.Typer(

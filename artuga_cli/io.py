@@ -19,6 +19,12 @@ from artuga.errors import OutputError
 PARTIAL_SUFFIX = ".partial"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
@@ -38,6 +44,8 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        with contextlib.suppress(OSError):  # mkstemp makes 0600 files; give outputs the usual mode
+            os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -95,6 +103,8 @@ def atomic_dir(target: str | Path, overwrite: bool = False) -> Iterator[Path]:
         raise OutputError(f"cannot write here ({exc.strerror or exc})", target.parent) from exc
     try:
         yield tmp
+        with contextlib.suppress(OSError):  # mkdtemp makes 0700 folders
+            os.chmod(tmp, 0o777 & ~_umask())
         if target.exists():
             old = target.with_name(f".{target.name}.old{PARTIAL_SUFFIX}")
             if old.exists():
