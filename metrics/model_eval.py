@@ -122,6 +122,8 @@ def default_split(data: str | Path) -> str:
     """'test' when labels.csv has test rows, else 'all'."""
     from artuga.datasets.fused import LABELS, read_labels
 
+    if not Path(data).is_dir():
+        raise DataError("dataset folder not found", data)
     labels = read_labels(Path(data) / LABELS, data)
     return "test" if (labels["split"] == "test").any() else "all"
 

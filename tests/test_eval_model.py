@@ -251,3 +251,16 @@ def test_bad_inputs(cli, trained, tmp_path):
     code, _, err = cli("eval", "--model", ckpt, "--data", ds, "--out", other)
     _one_line_error(code, err, 1, "other", "not empty")
     assert sorted(p.name for p in other.iterdir()) == ["keep.txt"]
+
+
+def test_altitude_bands_with_model(cli, trained, tmp_path):
+    ds, ckpt = trained
+    frames = tmp_path / "frames.csv"
+    frames.write_text("frame,timestamp,altitude_m\n" + "".join(f"{i:04d},{i * 0.1:.1f},{1 + i % 6}\n"
+                                                                for i in range(24)))
+    result = _eval(cli, ckpt, ds, tmp_path / "alt", "--split", "all", "--altitude", frames, "--bands", "0,3,7")
+    assert [r["condition"] for r in result["altitude"]] == ["0-3 m", "3-7 m"]
+    assert sum(r["n_images"] for r in result["altitude"]) == 24
+    assert len(pd.read_csv(tmp_path / "alt" / "metrics.csv")) == 3
+    code, _, err = cli("eval", "--model", ckpt, "--data", ds, "--ablation", "--altitude", frames)
+    _one_line_error(code, err, 2, "--altitude")

@@ -191,12 +191,6 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
         import torch
 
         torch.set_num_threads(opts.threads)
-    runner = ModelRunner(opts.model, device=opts.device, batch=opts.batch)
-    split = opts.split if opts.split is not None else default_split(opts.data)
-    if opts.split is None and split == "all":
-        info(f"{opts.data}: no test split, evaluating every image (--split all)")
-    ev = load_split(opts.data, split)
-    conditions, paper, title = _conditions(opts, disabled)
     if opts.out is not None:
         out = opts.out
     else:
@@ -204,6 +198,12 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
 
         out = next_run_dir(EVAL_ROOT, "exp" if mode == "metrics" else mode)
     check_out(out)
+    runner = ModelRunner(opts.model, device=opts.device, batch=opts.batch)
+    split = opts.split if opts.split is not None else default_split(opts.data)
+    if opts.split is None and split == "all":
+        info(f"{opts.data}: no test split, evaluating every image (--split all)")
+    ev = load_split(opts.data, split)
+    conditions, paper, title = _conditions(opts, disabled)
 
     picks = sample_rows(ev.labels, opts.samples)
     gt = ev.labels[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64)
