@@ -264,3 +264,12 @@ def test_altitude_bands_with_model(cli, trained, tmp_path):
     assert len(pd.read_csv(tmp_path / "alt" / "metrics.csv")) == 3
     code, _, err = cli("eval", "--model", ckpt, "--data", ds, "--ablation", "--altitude", frames)
     _one_line_error(code, err, 2, "--altitude")
+
+
+def test_default_altitude_bands_keep_every_image(cli, trained, tmp_path):
+    ds, ckpt = trained
+    frames = tmp_path / "frames.csv"  # altitudes whose quartiles round inwards at 2 decimals
+    frames.write_text("frame,timestamp,altitude_m\n" + "".join(f"{i:04d},{i * 0.1:.1f},{1.918 + i * 0.2211:.4f}\n"
+                                                                for i in range(24)))
+    result = _eval(cli, ckpt, ds, tmp_path / "alt", "--split", "all", "--altitude", frames, "--samples", "0")
+    assert sum(r["n_images"] for r in result["altitude"]) == 24

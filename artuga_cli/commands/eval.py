@@ -156,7 +156,10 @@ def _parse_bands(text: str | None, altitudes: Any) -> list[float]:
     finite = finite[np.isfinite(finite)]
     if len(finite) == 0:
         return [0.0, 1.0]
-    edges = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 1.0]), 2))
+    q = np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 1.0]), 2)
+    q[0] = np.floor(finite.min() * 100) / 100  # round the outer edges outwards: every image in a band
+    q[-1] = np.ceil(finite.max() * 100) / 100
+    edges = np.unique(q)
     if len(edges) == 1:
         edges = np.array([edges[0], edges[0] + 0.01])
     return [float(e) for e in edges]
