@@ -45,6 +45,7 @@ HIGH_INTENSITY = 120.0  # retro-reflective returns (white field ~160, ring ~240;
 MIN_VIEWS = 3
 OUTLIER_ROT_DEG = 1.0
 OUTLIER_TRANS_M = 0.05
+MAX_VISUAL_RMS_PX = 1.0  # the visual pad pose is the reference for both extrinsics
 
 
 # ----------------------------------------------------------------------------- target geometry
@@ -334,6 +335,14 @@ def refine_visual_edges(grey: np.ndarray, cam: CameraModel, fit: CameraFit, iter
         uv = cv2.projectPoints(np.concatenate([np.array(img), np.ones((len(img), 1))], 1).reshape(-1, 1, 3),
                                np.zeros(3), np.zeros(3), cam.K, np.asarray(cam.dist, float))[0].reshape(-1, 2)
         new = solve_camera_pose(obj_a, uv, cam)
+        while new is not None and len(obj_a) > 8:  # drop corners that disagree (a shadow, a glint on an edge)
+            err = np.linalg.norm(project(cam, apply(new.T_cam_pad, obj_a)) - uv, axis=1)
+            worst = int(np.argmax(err))
+            if err[worst] <= max(0.4, 4.0 * float(np.median(err))):
+                break
+            keep = np.arange(len(obj_a)) != worst
+            obj_a, uv = obj_a[keep], uv[keep]
+            new = solve_camera_pose(obj_a, uv, cam)
         if new is None:
             return best
         best, T = new, new.T_cam_pad
@@ -366,23 +375,25 @@ def find_heaters(temp: np.ndarray, mask: np.ndarray, blob_px: float) -> tuple[np
     hi, lo = float(vals.max()), float(np.median(vals))
     if hi - lo < 2.0:
         return None, "no heated elements in the thermal image (contrast < 2 K)"
-    m = mask > 0
-    seeds = None
+    ys, xs = np.nonzero(mask)
+    by0, by1, bx0, bx1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1  # work in the pad's bounding box
+    sub, m = temp[by0:by1, bx0:bx1], mask[by0:by1, bx0:bx1] > 0
+    last = None
     for level in np.linspace(hi - 0.05 * (hi - lo), lo, 60):
-        n, lab, stats, cen = cv2.connectedComponentsWithStats(((temp > level) & m).astype(np.uint8), connectivity=8)
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(((sub > level) & m).astype(np.uint8), connectivity=8)
         big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= 2]
+        if len(big) > 5 or any(stats[k, cv2.CC_STAT_AREA] > 6 * blob_px ** 2 + 30 for k in big):
+            break
         if len(big) == 5:
-            seeds = []
-            for k in big:
-                ys, xs = np.nonzero(lab == k)
-                j = int(np.argmax(temp[ys, xs]))
-                seeds.append((xs[j], ys[j]))
-        if len(big) >= 5:
-            too_big = any(stats[k, cv2.CC_STAT_AREA] > 6 * blob_px ** 2 + 30 for k in big)
-            if len(big) > 5 or too_big:
-                break
-    if seeds is None:
+            last = (lab, big)
+    if last is None:
         return None, "could not isolate five heated elements in the thermal image"
+    lab, big = last
+    seeds = []
+    for k in big:
+        yk, xk = np.nonzero(lab == k)
+        j = int(np.argmax(sub[yk, xk]))
+        seeds.append((int(xk[j]) + bx0, int(yk[j]) + by0))
     H, W = temp.shape
     r = int(max(4, math.ceil(1.3 * blob_px)))
     out = []
@@ -613,9 +624,10 @@ def fit_lidar(xyz: np.ndarray, intensity: np.ndarray, T_lidar_pad_guess: np.ndar
     if len(inliers) < 50:
         return None, "no plane in the retro-reflective LiDAR returns"
     n, h = _fit_plane(pts[high][inliers])
-    # all returns on that plane (the pad top, 8 cm above the ground), refit
+    # least-squares refit on the retro-reflective returns near that plane: they all lie on the pad top,
+    # inside the ring (the pad's sides and the ground 8 cm below would tilt and lower the plane)
     for _ in range(2):
-        on = np.abs(pts @ n - h) < 0.045
+        on = high & (np.abs(pts @ n - h) < 0.045)
         n, h = _fit_plane(pts[on])
     on = np.abs(pts @ n - h) < 0.045
     top, top_i = pts[on], inten[on]
@@ -771,6 +783,9 @@ def calibrate_extrinsics(capture: str | Path, progress=None) -> ExtrinsicsResult
             view.reasons["visual"] = "visual image unreadable"
             continue
         view.visual, reason = detect_visual(img, calib0.visual)
+        if view.visual is not None and view.visual.rms_px > MAX_VISUAL_RMS_PX:
+            view.residuals["visual_px"] = view.visual.rms_px
+            view.visual, reason = None, f"visual pose fit poor (RMS {view.visual.rms_px:.2f} px)"
         if view.visual is None:
             view.reasons["visual"] = reason
             continue
