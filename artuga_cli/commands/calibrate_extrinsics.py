@@ -94,4 +94,7 @@ def extrinsics_cmd(
 
 def register_in(group: typer.Typer) -> None:
     """Add `extrinsics` to the `calibrate` typer group."""
-    group.command("extrinsics", help=(extrinsics_cmd.__doc__ or "") + "\n\n" + EXTRINSICS_EXAMPLES)(extrinsics_cmd)
+    import inspect
+
+    doc = "\n\n".join(" ".join(par.split()) for par in inspect.cleandoc(extrinsics_cmd.__doc__ or "").split("\n\n"))
+    group.command("extrinsics", help=doc + "\n\n" + EXTRINSICS_EXAMPLES)(extrinsics_cmd)
