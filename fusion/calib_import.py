@@ -16,8 +16,9 @@ KITTI ``calib.txt`` (object / raw devkits)
 ROS ``camera_info`` YAML (camera_calibration_parsers)
     ``image_width``, ``image_height``, ``camera_matrix.data`` (9), ``distortion_model``
     (plumb_bob or rational_polynomial) and ``distortion_coefficients.data`` (4, 5, 8,
-    12 or 14). The file holds no extrinsic: ``T_visual_lidar`` is the identity unless
-    one is given (``extrinsic``).
+    12 or 14). The same parsers' ``.ini`` format (``[image]`` width/height, then
+    ``camera matrix`` and ``distortion`` rows) is read too. The file holds no
+    extrinsic: ``T_visual_lidar`` is the identity unless one is given (``extrinsic``).
 PJLab SensorsCalibration JSON
     ``*-intrinsic.json`` (``param.cam_K.data``, ``param.cam_dist.data``,
     ``img_dist_w/h``) and ``*-extrinsic.json`` (``param.sensor_calib.data``, 4x4
@@ -140,9 +141,56 @@ def _ros_block(data: dict[str, Any], key: str, path: Path) -> np.ndarray:
     return arr
 
 
+def parse_ros_ini(text: str, path: Path) -> dict[str, np.ndarray]:
+    """camera_calibration_parsers INI: ``[image]`` width/height, ``[name]`` camera matrix, distortion, ...
+
+    A line of words names a key, the lines of numbers after it are its values; ``#`` and
+    ``;`` start comments.
+    """
+    out: dict[str, list[float]] = {}
+    key: str | None = None
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line[0] in "#;" or (line.startswith("[") and line.endswith("]")):
+            continue
+        try:
+            values = [float(v) for v in line.split()]
+        except ValueError:
+            key = line.lower()
+            out[key] = []
+            continue
+        if key is None:
+            raise DataError(f"line {lineno}: numbers before any key", path)
+        out[key].extend(values)
+    return {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
+
+
+def _camera_from_ros_ini(path: Path, size: tuple[int, int] | None) -> CameraModel:
+    values = parse_ros_ini(_read_text(path), path)
+    for key in ("camera matrix",):
+        if key not in values:
+            raise DataError(f"'{key}' is missing", path)
+    K = values["camera matrix"]
+    if K.size != 9:
+        raise DataError(f"'camera matrix' must have 9 values, got {K.size}", path)
+    dist = values.get("distortion", np.zeros(5))
+    if size is None:
+        for key in ("width", "height"):
+            if values.get(key) is None or values[key].size != 1:
+                raise DataError(f"'{key}' is missing (or give --image-size)", path)
+        size = (int(values["width"][0]), int(values["height"][0]))
+    return camera_from_dict({"width": size[0], "height": size[1], "K": K.reshape(3, 3).tolist(),
+                             "dist": dist.tolist()}, "camera", path)
+
+
 def camera_from_ros(path: str | Path, size: tuple[int, int] | None = None) -> CameraModel:
-    """The camera of a ROS camera_info YAML file; ``size`` (W, H) overrides image_width/height."""
+    """The camera of a ROS camera_info YAML (or camera_calibration_parsers .ini) file.
+
+    ``size`` (W, H) overrides image_width/height.
+    """
     path = Path(path)
+    if path.suffix.lower() == ".ini":
+        return _camera_from_ros_ini(path, size)
     try:
         data = yaml.safe_load(_read_text(path))
     except yaml.YAMLError as exc:

@@ -108,6 +108,21 @@ def test_ros_camera_info(test_data: Path) -> None:
     np.testing.assert_array_equal(calib.T_visual_lidar, np.eye(4))
 
 
+@pytest.mark.parametrize("name,ncoef", [("calib5.ini", 5), ("calib8.ini", 8)])
+def test_ros_ini(test_data: Path, name: str, ncoef: int) -> None:
+    calib = calibration_from_ros(test_data / "ros/camera_info" / name)
+    assert (calib.visual.width, calib.visual.height) == (640, 480)
+    np.testing.assert_allclose(calib.visual.K, [[369.344588, 0, 320.739078], [0, 367.154330, 203.592450], [0, 0, 1]])
+    assert calib.visual.dist.size == ncoef and calib.visual.dist[0] == pytest.approx(0.189544)
+
+
+def test_ros_ini_missing_matrix(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.ini"
+    bad.write_text("[image]\nwidth\n640\nheight\n480\n[cam]\ndistortion\n0 0 0 0 0\n")
+    with pytest.raises(DataError, match="'camera matrix' is missing"):
+        calibration_from_ros(bad)
+
+
 def test_pjlab_json_with_image_size_override(test_data: Path) -> None:
     d = test_data / "lidar_camera/pjlab/manual_calib"
     calib = calibration_from_pjlab(d / "center_camera-intrinsic.json",
