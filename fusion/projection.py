@@ -348,6 +348,8 @@ def overlay(image: np.ndarray, proj: Projection, max_range: float | None = None,
             alpha: float = 1.0) -> np.ndarray:
     """Draw projected points on an image, coloured by depth (turbo: near red, far blue), far first.
 
+    Colours span 0..max_range metres, or the 1st-99th percentile of the depths when None.
+
     image: (H, W) or (H, W, 3) uint8/uint16 -> (H, W, 3) uint8 BGR.
     """
     import cv2
@@ -358,8 +360,11 @@ def overlay(image: np.ndarray, proj: Projection, max_range: float | None = None,
     base = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img[..., :3].copy()
     if len(proj) == 0:
         return base
-    top = max_range if max_range is not None else float(np.percentile(proj.depth, 99)) or 1.0
-    t = np.clip(proj.depth / top, 0, 1)
+    if max_range is not None:
+        lo, hi = 0.0, float(max_range)
+    else:  # spread the colours over the depths present (1st-99th percentile)
+        lo, hi = (float(v) for v in np.percentile(proj.depth, [1, 99]))
+    t = np.clip((proj.depth - lo) / max(hi - lo, 1e-6), 0, 1)
     codes = (255 * (1.0 - t)).astype(np.uint8)
     colours = cv2.applyColorMap(codes.reshape(-1, 1), cv2.COLORMAP_TURBO).reshape(-1, 3)
     drawn = base.copy()
