@@ -59,10 +59,14 @@ class SynthConfig:
 
 
 def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
-    """Visual-pixel xyxy box of the pad top (clipped to the image) and the full projected area (px^2)."""
+    """Visual-pixel xyxy box of the pad top (SPEC continuous coordinates, clipped to the image) and the
+    full projected area (px^2)."""
     uv, z = project_points(scene_pose, rig, marker.marker_outline())
     if (z <= 0.05).any():
         return None
+    # OpenCV puts pixel c's centre at u = c; SPEC 2.3 boxes are continuous coordinates in which
+    # pixel c covers [c, c + 1), so its centre is c + 0.5.
+    uv = uv + 0.5
     W, H = rig.visual.width, rig.visual.height
     full = abs(cv2.contourArea(uv.astype(np.float32)))
     x0, y0 = np.clip(uv.min(0), 0, [W, H])
