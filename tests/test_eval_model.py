@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 import torch
 import yaml
+from artuga.commands.eval_model import RUN_FILE
 from artuga.metrics import SPEC_KEYS
 from artuga.metrics.model_eval import Condition, condition_images, load_split
 from artuga.metrics.paper import ABLATION, WEATHER
@@ -239,9 +240,7 @@ def test_bad_inputs(cli, trained, tmp_path):
         code, _, err = cli("eval", "--model", ckpt, "--data", ds, "--out", out, *args)
         _one_line_error(code, err, 2, needle)
     code, _, err = cli("eval", "--disable", "lidar", "--labels", ds / "labels.csv", "--predictions", "p.csv")
-    _one_line_error(code, err, 2, "--model")
-    code, _, err = cli("eval", "--model", ckpt)
-    _one_line_error(code, err, 2, "--data")
+    _one_line_error(code, err, 2, "--disable", "--labels")
     assert not out.exists()
 
     # an existing folder that is not an eval output is never replaced
@@ -273,3 +272,27 @@ def test_default_altitude_bands_keep_every_image(cli, trained, tmp_path):
                                                                 for i in range(24)))
     result = _eval(cli, ckpt, ds, tmp_path / "alt", "--split", "all", "--altitude", frames, "--samples", "0")
     assert sum(r["n_images"] for r in result["altitude"]) == 24
+
+
+def test_defaults_latest_run_and_dataset(cli, trained, tmp_path, monkeypatch):
+    """`artuga eval --disable lidar` exactly as SPEC writes it: ./dataset, the latest run's best.pt, runs/eval/exp."""
+    ds, ckpt = trained
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli("eval", "--disable", "lidar")
+    _one_line_error(code, err, 2, "--model", "runs/train")
+    run = tmp_path / "runs" / "train" / "exp"
+    run.mkdir(parents=True)
+    shutil.copy(ckpt, run / "best.pt")
+    shutil.copy(ckpt, run / "last.pt")
+    code, _, err = cli("eval", "--disable", "lidar")
+    _one_line_error(code, err, 2, "--data", "dataset")
+    shutil.copytree(ds, tmp_path / "dataset")
+    code, stdout, err = cli("eval", "--disable", "lidar", "--samples", "1", "--threads", "1")
+    assert code == 0, err
+    assert stdout == "" and "Thermal+Visual" in err
+    run_info = json.loads((tmp_path / "runs" / "eval" / "exp" / RUN_FILE).read_text())
+    assert run_info["model"] == str(Path("runs/train/exp/best.pt")) and run_info["disable"] == ["lidar"]
+    assert run_info["split"] == "test"
+    code, stdout, err = cli("eval", "--ablation", "--json", "--samples", "0", "--threads", "1")
+    assert code == 0, err
+    assert json.loads(stdout)["out"] == str(Path("runs/eval/ablation"))

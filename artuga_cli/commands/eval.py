@@ -276,8 +276,10 @@ def eval_(
                                     "(with --model: the output folder)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object with the metrics on stdout."),
     model: Path | None = typer.Option(None, "--model", metavar="CKPT",
-                                      help="Run this ViTAL checkpoint (artuga train's best.pt) on --data."),
-    data: Path | None = typer.Option(None, "--data", metavar="DIR", help="Fused dataset folder for --model."),
+                                      help="Run this ViTAL checkpoint on --data (default with --data, --disable, "
+                                      "--ablation or --weather: best.pt of the latest run under runs/train)."),
+    data: Path | None = typer.Option(None, "--data", metavar="DIR",
+                                     help="Fused dataset folder for --model (default: ./dataset)."),
     disable: str | None = typer.Option(None, "--disable", metavar="MODALITIES",
                                        help="Zero these channels before inference: visual, thermal, lidar "
                                        "(comma-separated)."),
@@ -299,21 +301,18 @@ def eval_(
 
     csv_mode = labels is not None or predictions is not None
     coco_mode = coco_gt is not None or coco_dt is not None
-    if model is not None or data is not None:
+    if model is not None or data is not None or disable is not None or ablation or weather:
         from artuga.commands.eval_model import ModelEvalOptions, run_model_eval
 
         if csv_mode or coco_mode:
-            raise UsageError("--model/--data do not go with --labels/--predictions or --coco-gt/--coco-dt")
-        if model is None or data is None:
-            raise UsageError("--model and --data go together")
+            raise UsageError("--model, --data, --disable, --ablation and --weather do not go with "
+                             "--labels/--predictions or --coco-gt/--coco-dt")
         if plots is not None:
             raise UsageError("--plots applies to --labels/--predictions (with --model the figures go to --out)")
         run_model_eval(ModelEvalOptions(model, data, split, disable, ablation, weather, out, as_json, seed, batch,
                                         device, samples, threads, altitude, bands),
                        EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight))
         return
-    if disable is not None or ablation or weather:
-        raise UsageError("--disable, --ablation and --weather need --model CKPT --data DIR")
     if csv_mode == coco_mode:
         raise UsageError("give either --labels and --predictions, --coco-gt and --coco-dt, or --model and --data")
     if csv_mode and (labels is None or predictions is None):

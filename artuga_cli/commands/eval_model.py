@@ -38,8 +38,8 @@ EVAL_ROOT = Path("runs/eval")
 class ModelEvalOptions:
     """Everything ``artuga eval --model`` was given (validated by :func:`run_model_eval`)."""
 
-    model: Path
-    data: Path
+    model: Path | None = None  # None: best.pt of the latest run under runs/train
+    data: Path | None = None   # None: ./dataset
     split: str | None = None
     disable: str | None = None
     ablation: bool = False
@@ -53,6 +53,21 @@ class ModelEvalOptions:
     threads: int | None = None
     altitude: Path | None = None
     bands: str | None = None
+
+
+TRAIN_ROOT = Path("runs/train")
+DEFAULT_DATA = Path("dataset")
+
+
+def default_model(root: Path = TRAIN_ROOT) -> Path:
+    """best.pt (else last.pt) of the most recent run under ``root``; UsageError when there is none."""
+    from artuga.model.train import latest_run_dir
+
+    run = latest_run_dir(root)
+    if run is None:
+        raise UsageError(f"no --model given and no run with a checkpoint under {root} (train one with "
+                         "`artuga train`, or give --model CKPT)")
+    return run / "best.pt" if (run / "best.pt").is_file() else run / "last.pt"
 
 
 def _mode(opts: ModelEvalOptions) -> str:
@@ -187,6 +202,13 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
 
     disabled = check_options(opts)
     mode = _mode(opts)
+    picked = opts.model is None
+    if picked:
+        opts.model = default_model()
+    if opts.data is None:
+        opts.data = DEFAULT_DATA
+        if not opts.data.is_dir():
+            raise UsageError(f"no --data given and no ./{DEFAULT_DATA} folder (give --data DIR)")
     if opts.threads is not None:
         import torch
 
@@ -199,6 +221,8 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
         out = next_run_dir(EVAL_ROOT, "exp" if mode == "metrics" else mode)
     check_out(out)
     runner = ModelRunner(opts.model, device=opts.device, batch=opts.batch)
+    if picked:
+        info(f"model: {opts.model} (the latest run; --model to choose)")
     split = opts.split if opts.split is not None else default_split(opts.data)
     if opts.split is None and split == "all":
         info(f"{opts.data}: no test split, evaluating every image (--split all)")
