@@ -22,10 +22,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--batch-runs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=None)
     args = ap.parse_args()
     out = {
-        "paper": run_bench("paper", runs=args.runs, batch_runs=args.batch_runs),
-        "tiny": run_bench("tiny", runs=args.runs, batch_runs=args.batch_runs, include_baseline=False),
+        "paper": run_bench("paper", runs=args.runs, batch_runs=args.batch_runs, threads=args.threads),
+        "tiny": run_bench(
+            "tiny", runs=args.runs, batch_runs=args.batch_runs, include_baseline=False, threads=args.threads
+        ),
         "note": "CPU only; measured on the shared 2-core machine while other jobs ran (noisy)",
     }
     path = ROOT / "benchmarks" / "results" / "model.json"

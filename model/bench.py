@@ -95,16 +95,19 @@ def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: i
 
 def run_bench(preset: str = "paper", runs: int = 20, batch_runs: int = 3, onnx: bool = True,
               config: ViTALConfig | None = None, include_baseline: bool = True, warmup: int = 3,
-              baseline_onnx: bool | None = None) -> dict[str, Any]:
+              baseline_onnx: bool | None = None, threads: int | None = None) -> dict[str, Any]:
     """The ``artuga bench --json`` object: {"vital": {...}, "vit_b16": {...}, "machine": {...}, ...}."""
+    if threads:
+        torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = config or preset_config(preset)
     out: dict[str, Any] = {"preset": cfg.preset}
-    out["vital"] = bench_model("vital", ViTAL(cfg), cfg.input_size, runs, 16, batch_runs, onnx, warmup=warmup)
+    out["vital"] = bench_model("vital", ViTAL(cfg), cfg.input_size, runs, 16, batch_runs, onnx, threads,
+                               warmup=warmup)
     if include_baseline:
         vit_onnx = onnx if baseline_onnx is None else baseline_onnx
         out["vit_b16"] = bench_model("vit_b16", ViTB16(input_size=160), 160, runs, 16, batch_runs, vit_onnx,
-                                     warmup=warmup)
+                                     threads, warmup=warmup)
         ratio = out["vital"]["latency_ms"] / out["vit_b16"]["latency_ms"]
         out["latency_ratio_vital_over_vit_b16"] = round(ratio, 3)
     peak = matmul_peak_gflops()

@@ -24,6 +24,7 @@ def bench(
     onnx: bool = typer.Option(True, "--onnx/--no-onnx", help="Also time ONNX Runtime."),
     baseline: bool = typer.Option(True, "--baseline/--no-baseline", help="Also time ViT-B/16."),
     warmup: int = typer.Option(3, "--warmup", min=0, help="Untimed runs before timing."),
+    threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads (torch and ONNX Runtime)."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as one JSON object on stdout."),
 ) -> None:
     """Benchmark on this machine's CPU: ViTAL vs ViT-B/16, PyTorch eager and ONNX Runtime."""
@@ -31,7 +32,9 @@ def bench(
 
     if preset not in ("paper", "tiny"):
         raise UsageError(f"--preset must be paper or tiny (got {preset!r})")
-    res = run_bench(preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline, warmup=warmup)
+    res = run_bench(
+        preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline, warmup=warmup, threads=threads
+    )
     if as_json:
         emit_json(res)
         return
