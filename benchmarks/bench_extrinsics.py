@@ -8,7 +8,7 @@ falls with the number of views (subsets of the same capture, in-process).
 
 Target (issue 3): rotation within 0.5 degree, translation within 2 cm.
 
-    .venv/bin/python benchmarks/bench_extrinsics.py [--views 40] [--seed 0] [--subsets 5,10,20]
+    .venv/bin/python benchmarks/bench_extrinsics.py [--views 40] [--seeds 0,1,2] [--subsets 5,10,20]
 """
 
 from __future__ import annotations
@@ -41,23 +41,17 @@ def _subset(src: Path, dst: Path, frames: list[str]) -> None:
     shutil.copy(src / "calibration.yaml", dst / "calibration.yaml")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--views", type=int, default=40)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--subsets", default="5,10,20")
-    args = ap.parse_args()
+def run_seed(artuga: str, seed: int, views: int, workers: int, subset_spec: str) -> dict:
+    """Simulate one calibration capture, solve it with the CLI (and subsets in-process)."""
     from artuga.fusion.calibration import load_calibration
     from artuga.fusion.extrinsics import calibrate_extrinsics, transform_error
 
-    artuga = str(Path(sys.executable).with_name("artuga"))
     tmp = Path(tempfile.mkdtemp(prefix="bench_extrinsics_"))
     try:
         cap = tmp / "cap"
         t0 = time.perf_counter()
-        subprocess.run([artuga, "synth", "--out", str(cap), "--frames", str(args.views), "--seed", str(args.seed),
-                        "--calibration", "--workers", str(args.workers), "--quiet"], check=True)
+        subprocess.run([artuga, "synth", "--out", str(cap), "--frames", str(views), "--seed", str(seed),
+                        "--calibration", "--workers", str(workers), "--quiet"], check=True)
         synth_s = time.perf_counter() - t0
         truth = load_calibration(cap / "calibration_truth.yaml")
         nominal = load_calibration(cap / "calibration.yaml")
@@ -67,8 +61,8 @@ def main() -> None:
                                "--quiet"], check=True, capture_output=True, text=True)
         solve_s = time.perf_counter() - t0
         report = json.loads(proc.stdout)
-        full = {"views": args.views, "views_thermal": report["views_thermal"], "views_lidar": report["views_lidar"],
-                "seconds": round(solve_s, 2), "seconds_per_view": round(solve_s / args.views, 3),
+        full = {"views": views, "views_thermal": report["views_thermal"], "views_lidar": report["views_lidar"],
+                "seconds": round(solve_s, 2), "seconds_per_view": round(solve_s / views, 3),
                 "visual_rms_px": round(report["visual_rms_px"], 4),
                 "thermal_rms_px": round(report["thermal_rms_px"], 4),
                 "lidar_plane_rms_m": round(report["lidar_plane_rms_m"], 5)}
@@ -80,7 +74,7 @@ def main() -> None:
                                    and full[k]["translation_m"] <= TARGET_TRANS_M for k in KEYS)
         frames = sorted(p.stem for p in (cap / "visual").glob("*.png"))
         subsets = []
-        for n in (int(v) for v in args.subsets.split(",") if v):
+        for n in (int(v) for v in subset_spec.split(",") if v):
             if n >= len(frames):
                 continue
             sub = tmp / f"sub{n}"
@@ -95,24 +89,49 @@ def main() -> None:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
+    full["seed"] = seed
+    full["synth_seconds"] = round(synth_s, 2)
+    return {"full": full, "subsets": subsets}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--views", type=int, default=40)
+    ap.add_argument("--seeds", default="0,1,2", help="one capture per seed; subsets from the first")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--subsets", default="5,10,20")
+    args = ap.parse_args()
+    artuga = str(Path(sys.executable).with_name("artuga"))
+    seeds = [int(v) for v in args.seeds.split(",") if v]
+    runs = [run_seed(artuga, seed, args.views, args.workers, args.subsets if i == 0 else "")
+            for i, seed in enumerate(seeds)]
+    subsets = runs[0]["subsets"]
+
     def line(label: str, row: dict) -> str:
         parts = [f"{k.replace('T_visual_', '')}: {row[k]['rotation_deg']:.3f} deg "
                  f"{row[k]['translation_m'] * 100:.2f} cm" for k in KEYS]
-        return f"{label:>22}  " + "   ".join(parts)
+        return f"{label:>24}  " + "   ".join(parts)
 
-    print(f"synth --calibration {args.views} views: {synth_s:.1f} s; calibrate extrinsics: {solve_s:.1f} s "
-          f"({full['views_thermal']} thermal / {full['views_lidar']} LiDAR views used)")
-    print(line("nominal start", {k: full[f"{k}_nominal_error"] for k in KEYS}))
-    for row in subsets:
-        print(line(f"{row['views']} views", row))
-    print(line(f"{args.views} views (CLI)", full))
-    print(f"target {TARGET_ROT_DEG} deg / {TARGET_TRANS_M * 100:.0f} cm: {'met' if full['meets_target'] else 'MISSED'}")
-    out = write_result("extrinsics", {"benchmark": "artuga calibrate extrinsics", "seed": args.seed,
+    for run in runs:
+        full = run["full"]
+        print(f"seed {full['seed']}: synth --calibration {args.views} views {full['synth_seconds']:.1f} s; "
+              f"calibrate extrinsics {full['seconds']:.1f} s ({full['views_thermal']} thermal / "
+              f"{full['views_lidar']} LiDAR views used)")
+        print(line("nominal start", {k: full[f"{k}_nominal_error"] for k in KEYS}))
+        for row in run["subsets"]:
+            print(line(f"first {row['views']} views", row))
+        print(line(f"{args.views} views (CLI)", full))
+    worst = {k: {m: max(r["full"][k][m] for r in runs) for m in ("rotation_deg", "translation_m")} for k in KEYS}
+    met = all(r["full"]["meets_target"] for r in runs)
+    print(line(f"worst of {len(runs)} seeds", worst))
+    print(f"target {TARGET_ROT_DEG} deg / {TARGET_TRANS_M * 100:.0f} cm: {'met' if met else 'MISSED'}")
+    out = write_result("extrinsics", {"benchmark": "artuga calibrate extrinsics", "views": args.views,
+                                      "seeds": seeds,
                                       "target": {"rotation_deg": TARGET_ROT_DEG, "translation_m": TARGET_TRANS_M},
-                                      "synth_seconds": round(synth_s, 2), "full": full, "subsets": subsets,
+                                      "runs": [r["full"] for r in runs], "subsets_seed": seeds[0],
+                                      "subsets": subsets, "worst": worst, "meets_target": met,
                                       "machine": machine_info()})
     print(f"wrote {out}")
-
 
 if __name__ == "__main__":
     main()
