@@ -244,10 +244,23 @@ class ModelRunner:
         return predictions_frame(list(names), obj, box, float(size[0]), float(size[1]))
 
 
-def run_condition(runner: ModelRunner, ev: EvalImages, cond: Condition, seed: int, index: int
-                  ) -> pd.DataFrame:
-    """Predictions of ``runner`` on ``ev`` under ``cond`` (see :func:`condition_images`)."""
-    return runner.predict(condition_images(ev, cond, seed, index), ev.channels, ev.names, ev.size)
+def run_condition(runner: ModelRunner, ev: EvalImages, cond: Condition, seed: int, index: int,
+                  chunk: int = 1024) -> pd.DataFrame:
+    """Predictions of ``runner`` on ``ev`` under ``cond`` (see :func:`condition_images`).
+
+    The condition's images are rendered about ``chunk`` rows (whole batches) at a time, so
+    memory stays at one chunk beyond the split's images; the result does not depend on ``chunk``.
+    """
+    import pandas as pd
+
+    names = ev.names
+    chunk = max(runner.batch, chunk // runner.batch * runner.batch)  # whole batches: same floats as unchunked
+    parts = []
+    for start in range(0, len(names), chunk):
+        rows = list(range(start, min(start + chunk, len(names))))
+        images = condition_images(ev, cond, seed, index, rows=rows)
+        parts.append(runner.predict(images, ev.channels, names[rows[0]:rows[-1] + 1], ev.size))
+    return pd.concat(parts, ignore_index=True) if len(parts) != 1 else parts[0]
 
 
 def sample_rows(labels: pd.DataFrame, k: int) -> list[int]:

@@ -19,7 +19,7 @@ import torch
 import yaml
 from artuga.commands.eval_model import RUN_FILE
 from artuga.metrics import SPEC_KEYS
-from artuga.metrics.model_eval import Condition, condition_images, load_split
+from artuga.metrics.model_eval import Condition, ModelRunner, condition_images, load_split, run_condition
 from artuga.metrics.paper import ABLATION, WEATHER
 from artuga.model.train import TrainOptions, train
 from model_fixtures import make_fused_dataset
@@ -104,6 +104,13 @@ def test_plain_eval_matches_predict_and_writes_files(cli, trained, tmp_path):
     assert list(ours["image"]) == list(theirs["image"])
     cols = ["score", "xmin", "ymin", "xmax", "ymax"]
     np.testing.assert_allclose(ours[cols].to_numpy(), theirs[cols].to_numpy(), atol=2e-6)
+    # the same numbers through --labels/--predictions (--split all is every row there too)
+    code, stdout, err = cli("eval", "--labels", ds / "labels.csv", "--predictions", out / "predictions.csv",
+                            "--split", "all", "--json")
+    assert code == 0, err
+    again = json.loads(stdout)
+    for key in ("tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95"):
+        assert again[key] == pytest.approx(result[key], abs=1e-5), key
 
 
 def test_disable_zeroes_the_dataset_yaml_channel(cli, trained, tmp_path):
@@ -175,7 +182,7 @@ def test_weather_rows_and_seed(cli, trained, tmp_path):
 
 
 def test_weather_images_are_seeded(trained):
-    ds, _ = trained
+    ds, ckpt = trained
     ev = load_split(ds, "test")
     fog = Condition("Fog [50%,90%]", (), "fog50-90")
     a = condition_images(ev, fog, seed=0, index=1)
@@ -188,6 +195,12 @@ def test_weather_images_are_seeded(trained):
     dark = condition_images(ev, Condition("Dark 50%", ("lidar",), "dark50"), seed=0, index=2)
     assert (dark[..., 2] == 0).all()  # weather first, then the failed sensor reads zero
     assert np.array_equal(dark[..., 1], ev.images[..., 1])  # brightness leaves thermal alone
+    # predictions do not depend on how the rows are chunked, nor (beyond float rounding) batched
+    runner = ModelRunner(ckpt, device="cpu", batch=2)
+    whole = run_condition(runner, ev, fog, seed=0, index=1)
+    pd.testing.assert_frame_equal(whole, run_condition(runner, ev, fog, seed=0, index=1, chunk=4), check_exact=True)
+    batched = run_condition(ModelRunner(ckpt, device="cpu"), ev, fog, seed=0, index=1)
+    pd.testing.assert_frame_equal(whole, batched, atol=1e-4, rtol=0)
 
 
 def test_table_on_stderr(cli, trained, tmp_path):

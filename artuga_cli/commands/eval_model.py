@@ -196,7 +196,14 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
     from artuga.datasets.predictions import write_predictions
     from artuga.io import atomic_dir, write_text_atomic
     from artuga.metrics.detection import Prepared
-    from artuga.metrics.model_eval import ModelRunner, condition_images, default_split, load_split, sample_rows
+    from artuga.metrics.model_eval import (
+        ModelRunner,
+        condition_images,
+        default_split,
+        load_split,
+        run_condition,
+        sample_rows,
+    )
     from artuga.metrics.samples import SampleRow, plot_samples
     from artuga.metrics.tables import json_safe, rows_to_csv
 
@@ -236,16 +243,14 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
     samples: list[SampleRow] = []
     for cond in progress(conditions, len(conditions), "eval conditions"):
         k = _rng_index(cond)
-        images = condition_images(ev, cond, opts.seed, k)
-        preds = runner.predict(images, ev.channels, ev.names, ev.size)
+        preds = run_condition(runner, ev, cond, opts.seed, k)
         rows.append(metrics_row(ev.labels, preds, settings, condition=cond.label))
         preds_of.append(preds)
-        if picks:
+        if picks:  # the same images the model saw: the rng is keyed on (seed, condition, row)
             p = preds.iloc[picks]
-            samples.append(SampleRow(cond.label, images[picks], gt[picks],
+            samples.append(SampleRow(cond.label, condition_images(ev, cond, opts.seed, k, rows=picks), gt[picks],
                                      p[["xmin", "ymin", "xmax", "ymax"]].to_numpy(float), p["score"].to_numpy(float),
                                      [ev.names[i] for i in picks]))
-        del images
     band_rows: list[dict[str, Any]] = []
     if opts.altitude is not None:
         from artuga.commands.eval import altitude_rows
