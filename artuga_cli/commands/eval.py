@@ -41,7 +41,9 @@ Examples:
 
   artuga eval --coco-gt instances_val2014.json --coco-dt results.json --json
 
-  artuga eval --model runs/train/exp/best.pt --data dataset --split test --disable lidar
+  artuga eval --disable lidar          (./dataset, the latest run's best.pt -> runs/eval/exp)
+
+  artuga eval --model runs/train/exp/best.pt --data dataset --split test --disable lidar,thermal
 
   artuga eval --model runs/train/exp/best.pt --data dataset_test --split all --ablation --out runs/eval/ablation
 
