@@ -32,9 +32,9 @@ class PipelineConfig:
     seed: int = 0
     workers: int = 2
     size: int = 160
-    copies: int = 3
+    copies: int | None = 3  # None: augment's default (the paper's 7.5x growth)
     preset: str = "tiny"
-    epochs: int = 15
+    epochs: int | None = 15  # None: train's default for the preset
     patience: int = 30
     ablation: bool = True
     weather: bool = True
@@ -67,6 +67,10 @@ class Stage:
     needs_option: str | None = None  # an option the command must have (feature detection)
 
 
+def _opt(flag: str, value: object) -> list[str]:
+    return [] if value is None else [flag, str(value)]
+
+
 def _stages() -> list[Stage]:
     def best(out: Path) -> str:
         return str(out / "run" / "best.pt")
@@ -86,11 +90,11 @@ def _stages() -> list[Stage]:
                                                  str(c.workers)]),
         Stage("split", "split", lambda c, o: ["split", "--data", str(o / "dataset"), "--seed", str(c.seed)]),
         Stage("augment", "augment", lambda c, o: ["augment", "--data", str(o / "dataset"), "--out",
-                                                  str(o / "dataset_aug"), "--copies", str(c.copies), "--seed",
+                                                  str(o / "dataset_aug"), *_opt("--copies", c.copies), "--seed",
                                                   str(c.seed), "--workers", str(c.workers), "--overwrite",
                                                   "--preview", str(o / "figures" / "augment_preview.png")]),
         Stage("train", "train", lambda c, o: ["train", "--data", str(o / "dataset_aug"), "--preset", c.preset,
-                                              "--epochs", str(c.epochs), "--patience", str(c.patience), "--out",
+                                              *_opt("--epochs", c.epochs), "--patience", str(c.patience), "--out",
                                               str(o / "run"), "--seed", str(c.seed)]),
         Stage("eval", "eval", lambda c, o: ["eval", "--model", best(o), "--data", str(o / "dataset_test"),
                                             "--split", "all", "--out", str(o / "eval")],
