@@ -46,6 +46,7 @@ MIN_VIEWS = 3
 OUTLIER_ROT_DEG = 1.0
 OUTLIER_TRANS_M = 0.05
 MAX_VISUAL_RMS_PX = 1.0  # the visual pad pose is the reference for both extrinsics
+THERMAL_SEARCH_GROW_M = (0.12, 0.5, 1.5)  # heater search: the predicted pad grown by this much, in turn
 
 
 # ----------------------------------------------------------------------------- target geometry
@@ -455,7 +456,10 @@ def detect_thermal(temp_k: np.ndarray, cam: CameraModel, T_thermal_pad_guess: np
     the current thermal extrinsic) only limits the search to the pad's neighbourhood."""
     depth = float(T_thermal_pad_guess[2, 3])
     blob_px = float(cam.K[0, 0]) * marker.HEATER_SIZE / max(depth, 0.1)
-    pts, reason = find_heaters(temp_k, _pad_mask(cam, T_thermal_pad_guess), blob_px)
+    for grow in THERMAL_SEARCH_GROW_M:  # widen the search when the guess is poor
+        pts, reason = find_heaters(temp_k, _pad_mask(cam, T_thermal_pad_guess, grow), blob_px)
+        if pts is not None:
+            break
     if pts is None:
         return None, reason
     orders = order_heaters(pts)
@@ -736,6 +740,62 @@ class ExtrinsicsResult:
         return rows
 
 
+def _measure_thermal(view: View, layout: CaptureLayout, cam: CameraModel, T_vt: np.ndarray) -> None:
+    """Fill view.thermal (or the reason it cannot be measured) from the thermal image."""
+    temp = _read_thermal(layout.thermal(view.frame))
+    if temp is None:
+        view.reasons["thermal"] = "thermal image missing or unreadable"
+        return
+    view.thermal, reason = detect_thermal(temp, cam, invert(T_vt) @ view.visual.T_cam_pad)  # type: ignore[union-attr]
+    if view.thermal is None:
+        view.reasons["thermal"] = reason
+    else:
+        view.reasons.pop("thermal", None)
+
+
+def _measure_lidar(view: View, layout: CaptureLayout, T_vl: np.ndarray) -> None:
+    """Fill view.lidar (or the reason it cannot be measured) from the cloud."""
+    from artuga.fusion.clouds import read_cloud
+
+    try:
+        cloud = read_cloud(layout.lidar(view.frame))
+    except DataError as exc:
+        view.reasons["lidar"] = str(exc).split(": ", 1)[-1]
+        return
+    view.lidar, reason = fit_lidar(cloud.xyz, cloud.intensity, invert(T_vl) @ view.visual.T_cam_pad)  # type: ignore[union-attr]
+    if view.lidar is None:
+        view.reasons["lidar"] = reason
+    else:
+        view.reasons.pop("lidar", None)
+
+
+def _solve_consensus(views: list[View], sensor: str, solve, root: Path) -> tuple[np.ndarray, list[View]]:
+    """Solve one extrinsic over the views measured for ``sensor``, drop the views whose own transform
+    disagrees with the consensus, solve again; returns (T_visual_sensor, views used)."""
+    outlier = "outlier (its own transform disagrees with the consensus)"
+    used = [v for v in views if v.visual is not None and getattr(v, sensor) is not None]
+    for v in used:
+        if v.reasons.get(sensor) == outlier:
+            del v.reasons[sensor]
+    if len(used) < MIN_VIEWS:
+        raise DataError(f"only {len(used)} views usable for {sensor} (need {MIN_VIEWS})", root)
+
+    def own(v: View) -> np.ndarray:
+        pose = v.thermal.T_cam_pad if sensor == "thermal" else v.lidar.T_lidar_pad  # type: ignore[union-attr]
+        return v.visual.T_cam_pad @ invert(pose)  # type: ignore[union-attr]
+
+    per_view = [own(v) for v in used]
+    T = solve(used, average_transforms(per_view))
+    keep = _reject(used, per_view, T)
+    for v, k in zip(used, keep, strict=True):
+        if not k:
+            v.reasons[sensor] = outlier
+    used = [v for v, k in zip(used, keep, strict=True) if k]
+    if len(used) < MIN_VIEWS:
+        raise DataError(f"only {len(used)} consistent {sensor} views (need {MIN_VIEWS})", root)
+    return solve(used, T), used
+
+
 def _frames(root: Path) -> list[str]:
     vis = root / "visual"
     if not vis.is_dir():
@@ -757,8 +817,6 @@ def calibrate_extrinsics(capture: str | Path, progress=None) -> ExtrinsicsResult
     the starting guess (to find the pad in the thermal image and in the cloud).
     Raises DataError when the capture has no calibration.yaml or too few usable views.
     """
-    from artuga.fusion.clouds import read_cloud
-
     root = Path(capture)
     if not root.is_dir():
         raise DataError("capture folder not found", root)
@@ -789,51 +847,29 @@ def calibrate_extrinsics(capture: str | Path, progress=None) -> ExtrinsicsResult
         if view.visual is None:
             view.reasons["visual"] = reason
             continue
-        temp = _read_thermal(layout.thermal(name))
-        if temp is None:
-            view.reasons["thermal"] = "thermal image missing or unreadable"
-        else:
-            guess = invert(T_vt) @ view.visual.T_cam_pad
-            view.thermal, reason = detect_thermal(temp, thermal_cam, guess)
-            if view.thermal is None:
-                view.reasons["thermal"] = reason
-        try:
-            cloud = read_cloud(layout.lidar(name))
-        except DataError as exc:
-            view.reasons["lidar"] = str(exc).split(": ", 1)[-1]
-            continue
-        guess = invert(T_vl) @ view.visual.T_cam_pad
-        view.lidar, reason = fit_lidar(cloud.xyz, cloud.intensity, guess)
-        if view.lidar is None:
-            view.reasons["lidar"] = reason
+        _measure_thermal(view, layout, thermal_cam, T_vt)
+        _measure_lidar(view, layout, T_vl)
 
-    # thermal: per-view transforms, consensus, rejection, joint PnP
-    th_views = [v for v in views if v.visual is not None and v.thermal is not None]
-    li_views = [v for v in views if v.visual is not None and v.lidar is not None]
-    if len(th_views) < MIN_VIEWS or len(li_views) < MIN_VIEWS:
-        raise DataError(f"only {len(th_views)} views usable for thermal and {len(li_views)} for LiDAR "
-                        f"(need {MIN_VIEWS} each)", root)
-    per_t = [v.visual.T_cam_pad @ invert(v.thermal.T_cam_pad) for v in th_views]  # type: ignore[union-attr]
-    T_vt = solve_thermal(th_views, thermal_cam, average_transforms(per_t))
-    keep = _reject(th_views, per_t, T_vt)
-    for v, k in zip(th_views, keep, strict=True):
-        if not k:
-            v.reasons["thermal"] = "outlier (its own transform disagrees with the consensus)"
-    th_views = [v for v, k in zip(th_views, keep, strict=True) if k]
-    if len(th_views) < MIN_VIEWS:
-        raise DataError(f"only {len(th_views)} consistent thermal views (need {MIN_VIEWS})", root)
-    T_vt = solve_thermal(th_views, thermal_cam, T_vt)
-
-    per_l = [v.visual.T_cam_pad @ invert(v.lidar.T_lidar_pad) for v in li_views]  # type: ignore[union-attr]
-    T_vl = solve_lidar(li_views)
-    keep = _reject(li_views, per_l, T_vl)
-    for v, k in zip(li_views, keep, strict=True):
-        if not k:
-            v.reasons["lidar"] = "outlier (its own transform disagrees with the consensus)"
-    li_views = [v for v, k in zip(li_views, keep, strict=True) if k]
-    if len(li_views) < MIN_VIEWS:
-        raise DataError(f"only {len(li_views)} consistent LiDAR views (need {MIN_VIEWS})", root)
-    T_vl = solve_lidar(li_views)
+    # a second look at the views that failed, from the extrinsics solved on the others
+    n_th = sum(v.thermal is not None for v in views if v.visual is not None)
+    n_li = sum(v.lidar is not None for v in views if v.visual is not None)
+    if n_th < MIN_VIEWS or n_li < MIN_VIEWS:
+        raise DataError(f"only {n_th} views usable for thermal and {n_li} for LiDAR (need {MIN_VIEWS} each)", root)
+    T_vt, th_views = _solve_consensus(views, "thermal", lambda vs, T0: solve_thermal(vs, thermal_cam, T0), root)
+    T_vl, li_views = _solve_consensus(views, "lidar", lambda vs, T0: solve_lidar(vs), root)
+    retry = [v for v in views if v.visual is not None and (v.thermal is None or v.lidar is None)
+             and not any("missing" in r or "unreadable" in r or "not found" in r for r in v.reasons.values())]
+    changed = False
+    for v in retry:
+        if v.thermal is None:
+            _measure_thermal(v, layout, thermal_cam, T_vt)
+            changed |= v.thermal is not None
+        if v.lidar is None:
+            _measure_lidar(v, layout, T_vl)
+            changed |= v.lidar is not None
+    if changed:
+        T_vt, th_views = _solve_consensus(views, "thermal", lambda vs, T0: solve_thermal(vs, thermal_cam, T0), root)
+        T_vl, li_views = _solve_consensus(views, "lidar", lambda vs, T0: solve_lidar(vs), root)
 
     # residuals per view under the solved extrinsics
     th_set, li_set = {v.frame for v in th_views}, {v.frame for v in li_views}

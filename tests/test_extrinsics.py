@@ -146,3 +146,22 @@ def test_kabsch_recovers_a_transform():
     B = (A - T[:3, 3]) @ R  # A = T(B)
     est = kabsch(A, B)
     assert np.allclose(est, T, atol=1e-9)
+
+
+def test_poor_starting_extrinsics_still_converge(capture, tmp_path):
+    """A start 3-4 degrees and 10-17 cm off the truth (worse than the nominal mounting) is enough."""
+    from artuga.datasets.synth.rig import rotation_xyz
+    from artuga.fusion.calibration import Calibration
+    from artuga.fusion.extrinsics import calibrate_extrinsics
+
+    cap = tmp_path / "cap"
+    shutil.copytree(capture, cap)
+    c = load_calibration(cap / "calibration.yaml")
+    T_vl = rigid(rotation_xyz(3, -2, 2), [0.1, -0.1, 0.1]) @ c.T_visual_lidar
+    T_vt = rigid(rotation_xyz(-2, 3, -3), [0.1, 0.1, -0.05]) @ c.T_visual_thermal
+    Calibration(c.visual, c.thermal, T_vl, T_vt).save(cap / "calibration.yaml")
+    result = calibrate_extrinsics(cap)
+    truth = load_calibration(cap / "calibration_truth.yaml")
+    for key in ("T_visual_lidar", "T_visual_thermal"):
+        r, t = transform_error(getattr(result.calibration, key), getattr(truth, key))
+        assert r < MAX_ROT_DEG and t < MAX_TRANS_M, (key, r, t)
