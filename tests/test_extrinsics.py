@@ -149,7 +149,7 @@ def test_kabsch_recovers_a_transform():
 
 
 def test_poor_starting_extrinsics_still_converge(capture, tmp_path):
-    """A start 3-4 degrees and 10-17 cm off the truth (worse than the nominal mounting) is enough."""
+    """A start 4-5 degrees and 15-17 cm off the nominal mounting (so further from the truth) is enough."""
     from artuga.datasets.synth.rig import rotation_xyz
     from artuga.fusion.calibration import Calibration
     from artuga.fusion.extrinsics import calibrate_extrinsics
