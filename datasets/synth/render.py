@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from artuga.datasets.synth import marker
-from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, Hits, Solid, cast, dot3
+from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.scene import PAD, Scene, sensor_pose
 from artuga.datasets.synth.textures import sample
@@ -39,22 +39,23 @@ def camera_rays(cam: CameraModel) -> np.ndarray:
 
 
 def _cull(cam: CameraModel, R: np.ndarray, C: np.ndarray, solids: list[Solid]) -> list[np.ndarray | None]:
-    """Per solid, the flat indices of the pixels whose rays may hit it (None: all)."""
+    """Per solid, the flat indices of the pixels whose rays may hit it (None: all).
+
+    The solid's hull points are projected with the pinhole model; the margin covers the
+    (small) lens distortion of the rig's cameras.
+    """
     W, H = cam.width, cam.height
-    f = float(cam.K[0, 0])
-    margin = 0.08 * W
+    margin = 0.03 * W + 2
     out: list[np.ndarray | None] = []
     for s in solids:
-        pc = R.T @ (np.asarray(s.centre) - C)
-        r = s.bounding_radius()
-        if pc[2] <= r * 1.2:
+        pc = (s.hull_points() - C) @ R
+        if (pc[:, 2] <= 0.05).any():
             out.append(None)
             continue
-        u = cam.K[0, 0] * pc[0] / pc[2] + cam.K[0, 2]
-        v = cam.K[1, 1] * pc[1] / pc[2] + cam.K[1, 2]
-        rp = f * r / (pc[2] - r) + margin
-        u0, u1 = int(max(0, u - rp)), int(min(W, u + rp + 1))
-        v0, v1 = int(max(0, v - rp)), int(min(H, v + rp + 1))
+        u = cam.K[0, 0] * pc[:, 0] / pc[:, 2] + cam.K[0, 2]
+        v = cam.K[1, 1] * pc[:, 1] / pc[:, 2] + cam.K[1, 2]
+        u0, u1 = int(max(0, u.min() - margin)), int(min(W, u.max() + margin + 1))
+        v0, v1 = int(max(0, v.min() - margin)), int(min(H, v.max() + margin + 1))
         if u0 >= u1 or v0 >= v1:
             out.append(np.zeros(0, np.int64))
             continue
@@ -97,39 +98,48 @@ def _footprint_level(hits: Hits, idx: np.ndarray, focal: float) -> int:
     return marker.marker_textures().level_for(float(np.median(hits.t[idx])) / focal)
 
 
+def _vignette(cam: CameraModel) -> np.ndarray:
+    key = ("vignette", cam.width, cam.height)
+    if key not in _RAY_CACHE:
+        yy, xx = np.mgrid[0:cam.height, 0:cam.width].astype(np.float32)
+        r2 = ((xx - cam.width / 2) ** 2 + (yy - cam.height / 2) ** 2) / (cam.width / 2) ** 2
+        _RAY_CACHE[key] = (1 - 0.18 * r2)[..., None]
+    return _RAY_CACHE[key]
+
+
 def render_visual(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.ndarray, Hits]:
     """(H, W, 3) uint8 BGR image and the per-pixel hits."""
     cam = rig.visual
     hits, d = cast_camera(scene, cam, np.eye(4))
     g = _groups(hits)
-    n = len(hits.t)
     maps, light = scene.ground, scene.lighting
-    albedo = np.zeros((n, 3), np.float32)
-    gloss = np.zeros(n, np.float32)
-    lit = np.ones(n, np.float32)
+    # Ground maps are sampled at every hit point (pad-top pixels need the sun visibility there
+    # too); the pad and the objects then overwrite their own, smaller, sets of pixels.
+    col, row = maps.grid.texel(hits.point[:, 0], hits.point[:, 1])
+    albedo = sample(maps.albedo, col, row)
+    gloss = sample(maps.gloss, col, row)
+    lit = sample(maps.lit, col, row)
     normal = hits.normal
-    col, row = maps.grid.texel(hits.point[g["ground"], 0], hits.point[g["ground"], 1])
-    albedo[g["ground"]] = sample(maps.albedo, col, row)
-    gloss[g["ground"]] = sample(maps.gloss, col, row)
-    lit[g["ground"]] = sample(maps.lit, col, row)
     if scene.surface == "sea":
         slope = sample(maps.slope, col, row)
         nn = np.concatenate([-slope, np.ones((len(slope), 1), np.float32)], 1)
-        normal[g["ground"]] = nn / np.sqrt(dot3(nn, nn))[:, None]
+        nn /= np.sqrt(dot3(nn, nn))[:, None]
+        normal = np.where((hits.sid == GROUND)[:, None], nn, normal)
     tex = marker.marker_textures()
     top = g["top"]
     level = _footprint_level(hits, top, float(cam.K[0, 0]))
     albedo[top] = _marker_lookup(tex.albedo, level, hits.point[top])[:, None]
     gloss[top] = 0.12
-    c2, r2 = maps.grid.texel(hits.point[top, 0], hits.point[top, 1])
-    lit[top] = sample(maps.lit, c2, r2)
     albedo[g["side"]] = 0.2
-    obj_k = hits.sid[g["obj"]] - OBJECT0
+    gloss[g["side"]] = 0.0
+    obj = g["obj"]
     if len(scene.clutter):
+        obj_k = hits.sid[obj] - OBJECT0
         table = np.array([c.albedo for c in scene.clutter], np.float32)
-        albedo[g["obj"]] = table[obj_k] * (1 + 0.04 * rng.standard_normal((len(obj_k), 1), dtype=np.float32))
-        gloss[g["obj"]] = np.array([0.3 if c.name in ("vehicle", "sign") else 0.05 for c in scene.clutter],
-                                   np.float32)[obj_k]
+        albedo[obj] = table[obj_k] * (1 + 0.04 * rng.standard_normal((len(obj_k), 1), dtype=np.float32))
+        gloss[obj] = np.array([0.3 if c.name in ("vehicle", "sign") else 0.05 for c in scene.clutter],
+                              np.float32)[obj_k]
+        lit[obj] = 1.0
     s = light.sun_dir.astype(np.float32)
     ndots = dot3(normal, s)
     irr = light.ambient * (0.6 + 0.4 * np.clip(normal[:, 2], 0, 1)) + light.sun * np.clip(ndots, 0, None) * lit
@@ -140,13 +150,11 @@ def render_visual(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.
         radiance += (gloss * light.sun * lit * spec * 6.0)[:, None]
     luminance = float(np.mean(radiance))
     gain = np.clip(0.32 / max(luminance, 1e-4), 0.3, 14.0) * light.exposure_bias
-    img = (radiance * gain).reshape(cam.height, cam.width, 3)
-    yy, xx = np.mgrid[0:cam.height, 0:cam.width].astype(np.float32)
-    r2v = ((xx - cam.width / 2) ** 2 + (yy - cam.height / 2) ** 2) / (cam.width / 2) ** 2
-    img *= (1 - 0.18 * r2v)[..., None]
-    img = cv2.GaussianBlur(img, (0, 0), 0.6)
-    img = np.sqrt(np.clip(img, 0, 4)) * 235.0  # display gamma 2
-    sigma = 1.2 + 0.01 * img + 3.0 * (gain / 14.0) ** 2
+    img = radiance.reshape(cam.height, cam.width, 3)
+    img *= _vignette(cam) * np.float32(gain)
+    img = cv2.GaussianBlur(img, (3, 3), 0.6)
+    img = np.sqrt(np.clip(img, 0, 4)) * np.float32(235.0)  # display gamma 2
+    sigma = np.float32(1.2 + 3.0 * (gain / 14.0) ** 2) + np.float32(0.01) * img
     img += sigma * rng.standard_normal(img.shape, dtype=np.float32)
     return np.clip(img + 0.5, 0, 255).astype(np.uint8), hits
 
@@ -158,18 +166,18 @@ def render_thermal(scene: Scene, rig: Rig, rng: np.random.Generator, heater_dk: 
     g = _groups(hits)
     light, maps = scene.lighting, scene.ground
     n = len(hits.t)
-    temp = np.full(n, light.t_sky, np.float32)
-    emis = np.full(n, 0.95, np.float32)
-    col, row = maps.grid.texel(hits.point[g["ground"], 0], hits.point[g["ground"], 1])
-    temp[g["ground"]] = sample(maps.temp_k, col, row)
-    emis[g["ground"]] = {"sea": 0.98, "deck": 0.9}.get(scene.surface, 0.95)
+    col, row = maps.grid.texel(hits.point[:, 0], hits.point[:, 1])
+    temp = sample(maps.temp_k, col, row)  # ground everywhere, then the pad and objects overwrite theirs
+    temp[hits.sid == SKY] = light.t_sky
+    emis = np.full(n, {"sea": 0.98, "deck": 0.9}.get(scene.surface, 0.95), np.float32)
     tex = marker.marker_textures()
     top = g["top"]
     level = _footprint_level(hits, top, float(cam.K[0, 0]))
     heat = _marker_lookup(tex.heat, level, hits.point[top])
     alb = _marker_lookup(tex.albedo, level, hits.point[top])
-    c2, r2 = maps.grid.texel(hits.point[top, 0], hits.point[top, 1])
-    lit_top = sample(maps.lit, c2, r2)
+    lit_top = sample(maps.lit, col[top], row[top])
+    emis[top] = 0.95
+    emis[g["side"]] = 0.95
     # the sun warms dark paint and rubber more than white paint; the heaters add their own rise
     temp[top] = light.t_air + SUN_HEATING_K * light.sun * lit_top * (1.0 - alb) + heat * heater_dk
     temp[g["side"]] = light.t_air + 3.0 * light.sun
