@@ -123,10 +123,16 @@ def marker_textures(n: int = TEXTURE_PX) -> MarkerTextures:
     return MarkerTextures(**levels)
 
 
-def pad_texel_coords(x: np.ndarray, y: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pad coordinates (m) -> texel coordinates (col, row) of a ``size`` texture, float32."""
-    col = (x / PAD_SIZE + 0.5) * size - 0.5
-    row = (-y / PAD_SIZE + 0.5) * size - 0.5
+def pad_texel_coords(x: np.ndarray, y: np.ndarray, size: int, level: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Pad coordinates (m) -> texel coordinates (col, row), float32, of pyramid ``level`` of a
+    texture whose level 0 is ``size`` texels square.
+
+    Level 0 texel i is centred on (i + 0.5) / size of the pad; ``cv2.pyrDown`` centres level-L
+    texel i on level-0 texel 2^L i, so level-L coordinates are level-0 coordinates / 2^L.
+    """
+    scale = 1.0 / (1 << level)
+    col = ((x / PAD_SIZE + 0.5) * size - 0.5) * scale
+    row = ((-y / PAD_SIZE + 0.5) * size - 0.5) * scale
     return col.astype(np.float32), row.astype(np.float32)
 
 

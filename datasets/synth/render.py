@@ -82,9 +82,8 @@ class SurfaceProps:
 
 
 def _marker_lookup(tex: list[np.ndarray], level: int, pts: np.ndarray) -> np.ndarray:
-    img = tex[level]
-    col, row = marker.pad_texel_coords(pts[:, 0], pts[:, 1], img.shape[0])
-    return sample(img, col, row, cv2.BORDER_REPLICATE)
+    col, row = marker.pad_texel_coords(pts[:, 0], pts[:, 1], tex[0].shape[0], level)
+    return sample(tex[level], col, row, cv2.BORDER_REPLICATE)
 
 
 def _groups(hits: Hits) -> dict[str, np.ndarray]:
