@@ -11,6 +11,8 @@ from artuga.errors import UsageError
 EXAMPLES = """
 Examples:
 
+  artuga fuse                                   # ./capture -> ./dataset (what `artuga synth --out capture` wrote)
+
   artuga fuse --capture capture --out dataset
 
   artuga fuse --capture capture --out dataset --size 160 --workers 2 --preview grid.png
@@ -32,8 +34,8 @@ def _parse_range(text: str) -> tuple[float, float] | None:
 
 
 def fuse(
-    capture: Path = typer.Option(..., "--capture", help="Raw capture folder (SPEC 2.1)."),
-    out: Path = typer.Option(..., "--out", help="Dataset folder to write (SPEC 2.3); a rerun resumes."),
+    capture: Path = typer.Option(Path("capture"), "--capture", help="Raw capture folder (SPEC 2.1)."),
+    out: Path = typer.Option(Path("dataset"), "--out", help="Dataset folder to write (SPEC 2.3); a rerun resumes."),
     size: int = typer.Option(160, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
     workers: int = typer.Option(1, "--workers", min=1, max=64, help="Worker processes (output does not depend on it)."),
     fit: str = typer.Option("letterbox", "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
