@@ -124,7 +124,7 @@ def main() -> None:
             str(run),
             *args.train_args.split(),
         ]
-        print("+ artuga", " ".join(cmd[5:]), flush=True)
+        print("+ artuga", " ".join(cmd[4:]), flush=True)
         subprocess.run(cmd, check=True)
     train_stats = json.loads(stats_path.read_text())
     artuga("predict", "--model", run / "best.pt", "--data", w / "heldout", "--out", w / "heldout_predictions.csv")

@@ -45,7 +45,7 @@ RESULTS_COLUMNS = ["epoch", "lr", "train_loss", "train_obj_loss", "train_box_los
 
 # Default epochs per preset: the paper's 200; tiny is sized to train the 914-frame recipe
 # (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
-DEFAULT_EPOCHS = {"paper": 200, "tiny": 12}
+DEFAULT_EPOCHS = {"paper": 200, "tiny": 8}
 
 ProgressFn = Callable[[Iterable[Any], int, str], Iterator[Any]]
 

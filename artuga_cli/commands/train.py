@@ -46,7 +46,7 @@ def train(
         None,
         "--epochs",
         min=1,
-        help="Epochs (default: 200 for paper as in the paper, 12 for tiny; with --resume the run's own value).",
+        help="Epochs (default: 200 for paper as in the paper, 8 for tiny; with --resume the run's own value).",
     ),
     batch: int = typer.Option(16, "--batch", min=1, help="Batch size (per process under torchrun)."),
     lr: float = typer.Option(3e-4, "--lr", help="AdamW learning rate."),
