@@ -8,25 +8,13 @@ from pathlib import Path
 import typer
 from artuga.console import emit_json, info, warn
 from artuga.errors import DataError, UsageError
+from artuga.options import parse_size
 
 calibrate_app = typer.Typer(
     help="Calibration files (calibration.yaml, SPEC 2.2): import from KITTI / ROS / PJLab, export to OpenCV, "
     "solve camera intrinsics from chessboard views.",
     no_args_is_help=True,
 )
-
-
-def parse_size(text: str | None, option: str = "--image-size") -> tuple[int, int] | None:
-    """'WxH' -> (W, H); raises UsageError (exit 2) on anything else."""
-    if text is None:
-        return None
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as exc:
-        raise UsageError(f"{option} must look like WxH, e.g. 1920x1200 (got {text!r})") from exc
-    if w <= 0 or h <= 0:
-        raise UsageError(f"{option} must be positive (got {text!r})")
-    return w, h
 
 
 IMPORT_EXAMPLES = """

@@ -46,11 +46,11 @@ def project(
     """Project a LiDAR cloud into the visual (or thermal) camera and render it as an image."""
     import cv2
     import numpy as np
-    from artuga.commands.calibrate import parse_size
     from artuga.fusion import projection as pj
     from artuga.fusion.calibration import load_calibration
     from artuga.fusion.clouds import read_cloud
     from artuga.io import atomic_path, write_text_atomic
+    from artuga.options import parse_size
 
     if render_mode not in pj.RENDER_MODES:
         raise UsageError(f"--render must be one of {', '.join(pj.RENDER_MODES)} (got {render_mode!r})")

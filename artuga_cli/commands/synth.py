@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 from artuga.console import emit_json, info, progress
-from artuga.errors import UsageError
+from artuga.options import parse_size
 
 EXAMPLES = """
 Examples:
@@ -19,18 +19,6 @@ Examples:
 
   artuga synth --out calib_capture --frames 40 --calibration
 """
-
-
-def _parse_size(text: str | None, option: str) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError as exc:
-        raise UsageError(f"{option} must look like WxH, e.g. 720x540 (got {text!r})") from exc
-    if w <= 0 or h <= 0:
-        raise UsageError(f"{option} must be positive (got {text!r})")
-    return w, h
 
 
 def synth(
@@ -52,7 +40,7 @@ def synth(
     """Simulate a raw capture: visual/thermal PNGs, LiDAR PCDs, calibration.yaml, ground truth."""
     from artuga.datasets.synth.generate import SynthConfig, generate_capture
 
-    size = _parse_size(resolution, "--resolution")
+    size = parse_size(resolution, "--resolution")
     assert size is not None
     config = SynthConfig(frames=frames, seed=seed, visual_size=size, negatives=negatives, calibration=calibration)
 
