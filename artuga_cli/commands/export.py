@@ -15,6 +15,11 @@ Examples:
   artuga predict --onnx vital.onnx --data dataset --out predictions.csv
 """
 
+HELP = (
+    "Export to ONNX (opset 17, dynamic batch): input `images` (batch, 3, S, S) float in [0, 1]; outputs "
+    "`score` (batch,) objectness in [0, 1] and `box` (batch, 4) normalized xyxy."
+)
+
 
 def export(
     model: Path = typer.Option(..., "--model", help="Checkpoint written by `artuga train`."),
@@ -22,8 +27,7 @@ def export(
     opset: int = typer.Option(17, "--opset", min=14, help="ONNX opset."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
-    """Export to ONNX: input `images` (batch, 3, S, S) float in [0, 1]; outputs `score` (batch,) and
-    `box` (batch, 4) normalized xyxy."""
+    """Export a ViTAL checkpoint to ONNX (see HELP)."""
     from artuga.model.export import export_onnx
 
     summary = export_onnx(model, onnx, opset)
@@ -36,4 +40,4 @@ def export(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("export", help=(export.__doc__ or "") + "\n\n" + EXAMPLES)(export)
+    app.command("export", help=HELP + "\n\n" + EXAMPLES, short_help="Export a trained ViTAL to ONNX.")(export)

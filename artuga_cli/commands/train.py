@@ -11,7 +11,7 @@ from artuga.errors import UsageError
 EXAMPLES = """
 Examples:
 
-  artuga train                                   # ./dataset, preset auto, 200 epochs -> runs/train/exp
+  artuga train                                   # ./dataset, preset auto (tiny on CPU: 8 epochs) -> runs/train/exp
 
   artuga train --data dataset --preset tiny --epochs 60 --out runs/tiny
 
@@ -21,6 +21,11 @@ Examples:
 
   torchrun --nproc-per-node 2 -m artuga train --data dataset --preset paper --out runs/ddp
 """
+
+HELP = (
+    "Train ViTAL with the paper's recipe: AdamW(0.9, 0.999, 1e-8, wd 0.01), ReduceLROnPlateau on the val loss "
+    "(x0.1, min 1e-6, threshold 0.05), early stopping; writes best.pt, last.pt, results.csv, results.png."
+)
 
 
 def parse_widths(text: str | None) -> tuple[int, int, int] | None:
@@ -73,8 +78,7 @@ def train(
     threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (default: torch's)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
-    """Train ViTAL: AdamW(0.9, 0.999, 1e-8, wd 0.01), ReduceLROnPlateau on val loss (x0.1, min 1e-6,
-    threshold 0.05), early stopping; writes best.pt, last.pt, results.csv, results.png."""
+    """Train ViTAL on a fused dataset (see HELP)."""
     from artuga.model.train import TrainOptions
     from artuga.model.train import train as run_train
 
@@ -117,4 +121,6 @@ def train(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("train", help=(train.__doc__ or "") + "\n\n" + EXAMPLES)(train)
+    app.command(
+        "train", help=HELP + "\n\n" + EXAMPLES, short_help="Train the ViTAL detector (paper recipe) -> runs/train/NAME."
+    )(train)
