@@ -145,3 +145,12 @@ def test_distributed_two_gloo_processes(dataset, tmp_path):
     assert len(df) == 1
     ckpt = torch.load(run / "last.pt", weights_only=True)
     assert ckpt["epoch"] == 1
+
+
+def test_worker_processes_give_the_same_weights(dataset, tmp_path):
+    common = {"data": dataset, "preset": "tiny", "overrides": SMALL_OVERRIDES, "figures": False, "epochs": 1}
+    train(TrainOptions(out=tmp_path / "w0", workers=0, **common))
+    train(TrainOptions(out=tmp_path / "w2", workers=2, **common))
+    a, b = _state(tmp_path / "w0" / "last.pt"), _state(tmp_path / "w2" / "last.pt")
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
