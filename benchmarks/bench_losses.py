@@ -1,11 +1,12 @@
 """The paper's Table I on synthetic data: GIoU vs DIoU vs CIoU box loss, tiny preset.
 
-    python benchmarks/bench_losses.py [--work DIR] [--threads 1]
+    python benchmarks/bench_losses.py [--work DIR] [--epochs E] [--threads 1]
 
-Needs the prepared folders of bench_train_recipe.py in --work (augmented/, heldout/ and the
-CIoU run run_tiny/). Trains `artuga train --preset tiny --loss diou|giou` (defaults otherwise;
-runs that already have best.pt are reused), predicts the held-out capture with best.pt and
-evaluates it. Writes benchmarks/results/model_losses.json.
+Needs the prepared folders of bench_train_recipe.py in --work (augmented/, heldout/). Trains
+`artuga train --preset tiny --loss giou|diou|ciou [--epochs E]` into run_tiny_<loss>_e<E>
+(runs that already have E epochs in last.pt are reused; without --epochs, the CIoU run of
+bench_train_recipe.py, run_tiny, is reused), predicts the held-out capture with each best.pt
+and evaluates it. Writes benchmarks/results/model_losses.json.
 """
 
 from __future__ import annotations
@@ -31,13 +32,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=ROOT / "benchmarks" / "work" / "train_recipe")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--epochs", type=int, default=None)
     args = ap.parse_args()
     w = args.work
     rows = []
     for loss in ("giou", "diou", "ciou"):
-        run = w / ("run_tiny" if loss == "ciou" else f"run_tiny_{loss}")
-        if not (run / "best.pt").is_file():
+        if args.epochs is None:
+            run = w / ("run_tiny" if loss == "ciou" else f"run_tiny_{loss}")
+        else:
+            run = w / f"run_tiny_{loss}_e{args.epochs}"
+        done = (run / "results.csv").is_file() and (
+            args.epochs is None or len(pd.read_csv(run / "results.csv")) >= args.epochs
+        )
+        if not done:
             extra = ["--threads", args.threads] if args.threads else []
+            extra += ["--epochs", args.epochs] if args.epochs else []
+            if run.exists():
+                extra.append("--resume")
             artuga("train", "--data", w / "augmented", "--preset", "tiny", "--loss", loss, "--out", run, *extra)
         pred = w / f"heldout_pred_{loss}.csv"
         artuga("predict", "--model", run / "best.pt", "--data", w / "heldout", "--out", pred)
@@ -45,6 +56,8 @@ def main() -> None:
             artuga("eval", "--labels", w / "heldout" / "labels.csv", "--predictions", pred, "--json", capture=True)
         )
         hist = pd.read_csv(run / "results.csv")
+        if args.epochs is not None:
+            hist = hist[hist["epoch"] <= args.epochs]
         best = hist.loc[hist["val_loss"].idxmin()]
         rows.append(
             {
