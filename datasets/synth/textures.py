@@ -31,6 +31,12 @@ class GroundGrid:
     def res(self) -> float:
         return (self.x1 - self.x0) / self.shape[1]
 
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """World x (m) of each texel column (cols,) and world y of each row (rows,), float32 centres."""
+        x = self.x0 + (np.arange(self.shape[1], dtype=np.float32) + 0.5) * self.res
+        y = self.y1 - (np.arange(self.shape[0], dtype=np.float32) + 0.5) * self.res
+        return x.astype(np.float32), y.astype(np.float32)
+
     def texel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World x, y (m) -> (col, row) float32 texel coordinates (row 0 is north)."""
         col = (x - self.x0) / self.res - 0.5
@@ -117,18 +123,21 @@ def ground_maps(rng: np.random.Generator, surface: str, grid: GroundGrid, sun: f
         temp = t_air + sun * 5.0 + 0.8 * noise(rng, grid, 2.0) + 1.5 * dry[..., 0] * sun
         refl = np.clip(0.55 + 0.15 * v, 0.1, 0.9)
     elif surface == "sea":
-        yy, xx = np.mgrid[0:rows, 0:cols].astype(np.float32)
-        wx, wy = xx * grid.res + grid.x0, grid.y1 - yy * grid.res
+        wx, wy = grid.axes()
         height = np.zeros(grid.shape, np.float32)
         for _ in range(4):
             ang = rng.uniform(0, np.pi)
             lam = rng.uniform(0.6, 3.5)
             amp = 0.02 * lam
             k = 2 * np.pi / lam
-            phase = k * (np.cos(ang) * wx + np.sin(ang) * wy) + rng.uniform(0, 2 * np.pi)
-            height += amp * np.sin(phase)
-            slope[..., 0] += amp * k * np.cos(ang) * np.cos(phase)
-            slope[..., 1] += amp * k * np.sin(ang) * np.cos(phase)
+            # phase = kx x + ky y + phi is separable: sin/cos of it from 1-D sin/cos (outer products)
+            ax = k * np.cos(ang) * wx + rng.uniform(0, 2 * np.pi)
+            ay = k * np.sin(ang) * wy
+            sx, cx, sy, cy = np.sin(ax)[None], np.cos(ax)[None], np.sin(ay)[:, None], np.cos(ay)[:, None]
+            height += amp * (sx * cy + cx * sy)
+            cos_phase = cx * cy - sx * sy
+            slope[..., 0] += amp * k * np.cos(ang) * cos_phase
+            slope[..., 1] += amp * k * np.sin(ang) * cos_phase
         height += 0.03 * noise(rng, grid, 0.5)
         foam = np.clip((height / max(float(height.std()), 1e-6) - 1.8) * 2.0, 0, 1)
         foam *= np.clip(noise(rng, grid, 0.3) + 0.5, 0, 1)
@@ -166,11 +175,10 @@ def _deck(rng: np.random.Generator, grid: GroundGrid, sun: float,
           t_air: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rows, cols = grid.shape
     base = np.array([0.42, 0.44, 0.40], np.float32) * rng.uniform(0.8, 1.15)
-    yy, xx = np.mgrid[0:rows, 0:cols].astype(np.float32)
-    wx, wy = xx * grid.res + grid.x0, grid.y1 - yy * grid.res
-    plate = (np.floor(wx / 2.0) * 7 + np.floor(wy / 1.0) * 13) % 5
-    tint = (1 + 0.05 * (plate - 2))[..., None]
-    seam = (np.abs(wx / 2.0 - np.round(wx / 2.0)) * 2.0 < 0.01) | (np.abs(wy - np.round(wy)) < 0.01)
+    wx, wy = grid.axes()  # world x of each column, y of each row: the deck's layout is separable
+    plate = (np.floor(wx / 2.0)[None] * 7 + np.floor(wy)[:, None] * 13) % 5
+    tint = (1 + 0.05 * (plate - 2))[..., None].astype(np.float32)
+    seam = (np.abs(wx / 2.0 - np.round(wx / 2.0)) * 2.0 < 0.01)[None] | (np.abs(wy - np.round(wy)) < 0.01)[:, None]
     grain = _fbm(rng, grid, [(1.0, 0.04), (0.05, 0.03), (0.0, 0.015)])[..., None]
     albedo = base * tint * (1 + grain)
     albedo[seam] *= 0.5
@@ -182,9 +190,13 @@ def _deck(rng: np.random.Generator, grid: GroundGrid, sun: float,
         along_x = rng.random() < 0.5
         c = rng.uniform(grid.y0, grid.y1) if along_x else rng.uniform(grid.x0, grid.x1)
         width = rng.uniform(0.08, 0.2)
-        mask = np.abs((wy if along_x else wx) - c) < width / 2
-        albedo[mask] = colour
-        refl[mask] = 0.75
+        band = np.abs((wy if along_x else wx) - c) < width / 2
+        if along_x:
+            albedo[band] = colour
+            refl[band] = 0.75
+        else:
+            albedo[:, band] = colour
+            refl[:, band] = 0.75
     g = albedo.mean(-1)
     temp = t_air + sun * 20.0 * (1 - g) + 0.8 * noise(rng, grid, 2.0)
     return albedo, temp, refl
