@@ -9,6 +9,7 @@ Runs the real command as a subprocess, so start-up and writing count.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -17,7 +18,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from machine import machine_info, write_result  # noqa: E402
+from machine import RESULTS, machine_info, write_result  # noqa: E402
 
 TARGET_S = 120.0
 
@@ -46,6 +47,12 @@ def main() -> None:
         print(f"synth {args.frames} frames, {workers} worker(s): {seconds:7.1f} s  "
               f"{run['frames_per_s']:6.2f} frames/s  {size_mb:7.1f} MB  target {TARGET_S:.0f} s/914 frames: "
               f"{'met' if run['meets_target'] else 'MISSED'}")
+    # keep earlier runs with other worker counts (so --workers 1 and --workers 2 may run separately)
+    previous = RESULTS / "synth.json"
+    if previous.exists():
+        old = json.loads(previous.read_text()).get("runs", [])
+        runs = sorted([r for r in old if r["workers"] not in {x["workers"] for x in runs}] + runs,
+                      key=lambda r: r["workers"])
     out = write_result("synth", {"benchmark": "artuga synth", "target_s_per_914_frames": TARGET_S, "runs": runs,
                                  "machine": machine_info()})
     print(f"wrote {out}")
