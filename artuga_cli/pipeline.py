@@ -1,6 +1,6 @@
 """`artuga pipeline`: run every stage of the toolkit in order, resumably, ending in report.html.
 
-Each stage is an ordinary artuga command line run in-process. A stage that has
+Each stage is an ordinary artuga command line, run in its own process. A stage that has
 finished writes ``OUT/.pipeline/<stage>.json`` (atomically, after its outputs are in
 place), so a rerun skips it; a stage that was interrupted has no marker and is
 redone from scratch (its outputs are replaced). Stages whose command this version
@@ -132,8 +132,6 @@ def _available(stage: Stage) -> bool:
 def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, force: bool = False,
                  quiet: bool = False, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the stages in order; return the status of each (also written to OUT/pipeline.json)."""
-    from artuga.app import run
-
     if only:
         bad = sorted(set(only) - set(STAGE_NAMES))
         if bad:
@@ -159,7 +157,7 @@ def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, 
             argv = stage.argv(cfg, out) + cfg.extra.get(stage.name, [])
             log(f"[pipeline] {stage.name}: artuga {' '.join(argv)}")
             t0 = time.perf_counter()
-            code = run(argv + (["--quiet"] if quiet else []))
+            code = _run_stage(argv + (["--quiet"] if quiet else []))
             entry.update({"argv": argv, "seconds": round(time.perf_counter() - t0, 2), "exit_code": code})
             if code != 0:
                 entry["status"] = "failed"
@@ -171,6 +169,24 @@ def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, 
         status["stages"].append(entry)
         _write_status(out, status)
     return status
+
+
+def _run_stage(argv: list[str]) -> int:
+    """Run one artuga command line in a fresh process and return its exit code.
+
+    Each stage gets its own interpreter, as on a user's command line: worker pools that fork
+    (fuse, augment) never inherit another stage's threads, and a crash stays in its stage. The
+    stage's stdout and stderr are relayed to our stderr, so `pipeline --json` keeps stdout clean.
+    """
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "artuga", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, bufsize=1)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        sys.stderr.write(line)
+    return proc.wait()
 
 
 class _StageFailed(DataError):

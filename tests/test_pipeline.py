@@ -11,7 +11,7 @@ import yaml
 @pytest.fixture(scope="module")
 def tiny_config(tmp_path_factory):
     cfg = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
-    cfg.write_text(yaml.safe_dump({"frames": 10, "test_frames": 5, "epochs": 1, "copies": 1, "workers": 1,
+    cfg.write_text(yaml.safe_dump({"frames": 10, "test_frames": 5, "epochs": 1, "copies": 1, "workers": 2,
                                    "ablation": False, "weather": False, "lander_episodes": 20}))
     return cfg
 
