@@ -87,7 +87,7 @@ def _marker_lookup(tex: list[np.ndarray], level: int, pts: np.ndarray) -> np.nda
 
 
 def _groups(hits: Hits) -> dict[str, np.ndarray]:
-    return {"ground": np.flatnonzero(hits.sid == GROUND), "top": np.flatnonzero(hits.sid == PAD_TOP),
+    return {"top": np.flatnonzero(hits.sid == PAD_TOP),
             "side": np.flatnonzero(hits.sid == PAD_SIDE), "obj": np.flatnonzero(hits.sid >= OBJECT0)}
 
 
@@ -209,10 +209,10 @@ def render_lidar(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.n
     hits = cast(C, d, PAD, scene.solids, masks)
     g = _groups(hits)
     n = len(hits.t)
-    refl = np.zeros(n, np.float32)
     maps = scene.ground
-    col, row = maps.grid.texel(hits.point[g["ground"], 0], hits.point[g["ground"], 1])
-    refl[g["ground"]] = sample(maps.refl, col, row)
+    col, row = maps.grid.texel(hits.point[:, 0], hits.point[:, 1])
+    refl = sample(maps.refl, col, row)  # ground everywhere, as for the cameras; the rest overwrite theirs
+    refl[hits.sid == SKY] = 0.0
     top = g["top"]
     tex = marker.marker_textures()
     level = tex.level_for(float(np.median(hits.t[top])) * 0.003) if len(top) else 0
