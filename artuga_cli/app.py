@@ -21,8 +21,8 @@ try:  # typer >= 0.16 vendors its own copy of click
 except ImportError:  # pragma: no cover - older typer uses click itself
     _typer_click = click.exceptions
 from artuga import __version__
-from artuga.console import err_console, is_debug, set_flags
-from artuga.errors import ArtugaError
+from artuga.core.console import err_console, is_debug, set_flags
+from artuga.core.errors import ArtugaError
 
 # Command modules in pipeline order; each defines ``register(app)``.
 COMMAND_MODULES = [

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from artuga.errors import UsageError
+from artuga.core.errors import UsageError
 
 
 def parse_size(text: str | None, option: str = "--image-size") -> tuple[int, int] | None:

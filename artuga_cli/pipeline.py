@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from artuga.errors import DataError, UsageError
-from artuga.io import write_text_atomic
+from artuga.core.errors import DataError, UsageError
+from artuga.core.io import write_text_atomic
 
 MARKERS = ".pipeline"
 

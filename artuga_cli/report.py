@@ -11,8 +11,8 @@ import html
 import json
 from pathlib import Path
 
-from artuga.errors import DataError
-from artuga.io import write_text_atomic
+from artuga.core.errors import DataError
+from artuga.core.io import write_text_atomic
 
 SECTIONS = [
     ("Simulated capture", ["figures/synth_preview.png"], []),

@@ -5,7 +5,7 @@ test images are copied byte for byte. Copy ``k`` (1-based) of the image in
 labels.csv row ``i`` (0-based, data rows) is drawn with
 ``numpy.random.default_rng([seed, i, k])``, so the output bytes depend only on
 the inputs and the options, never on ``--workers``. The output folder is built
-under a temporary name and renamed into place at the end (artuga.io.atomic_dir):
+under a temporary name and renamed into place at the end (artuga.core.io.atomic_dir):
 a failure leaves nothing behind.
 """
 
@@ -24,6 +24,8 @@ import numpy as np
 import pandas as pd
 from artuga.augment.compose import AugmentConfig, Pipeline, build_pipeline
 from artuga.augment.fog import LIDAR_ENCODINGS
+from artuga.core.errors import DataError, UsageError
+from artuga.core.io import atomic_dir
 from artuga.datasets.fused import (
     BOX_COLUMNS,
     LABELS,
@@ -34,8 +36,6 @@ from artuga.datasets.fused import (
     write_dataset_info,
     write_labels,
 )
-from artuga.errors import DataError, UsageError
-from artuga.io import atomic_dir
 
 # The paper grows 914 images to 6,890 (about 7.54x); ``copies=None`` matches that ratio.
 PAPER_GROWTH = 6890 / 914

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 import pandas as pd
 from artuga.augment.fog import smooth_noise
+from artuga.core.io import atomic_dir
 from artuga.datasets.fused import DatasetInfo, write_dataset_info, write_labels
-from artuga.io import atomic_dir
 
 
 def demo_image(rng: np.random.Generator, size: int = 160, positive: bool = True

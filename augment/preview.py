@@ -17,7 +17,7 @@ import numpy as np
 from artuga.augment.channels import CHANNELS
 from artuga.augment.compose import AugmentConfig, Pipeline, Step
 from artuga.augment.conditions import CONDITIONS, WEATHER_CONDITIONS
-from artuga.io import atomic_path
+from artuga.core.io import atomic_path
 
 HEADER = 30
 LEFT = 64
@@ -90,7 +90,7 @@ def write_preview(path: str | Path, image: np.ndarray, boxes: np.ndarray, config
     grid = render_preview(image, boxes, config, channels, seed)
     with atomic_path(path) as tmp:
         if not cv2.imwrite(str(tmp), grid, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
-            from artuga.errors import OutputError
+            from artuga.core.errors import OutputError
 
             raise OutputError("cannot write PNG", path)
     return path

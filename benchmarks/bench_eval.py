@@ -224,7 +224,7 @@ def main() -> None:
           f"max |stat difference| {coco_diff:.2e} over the 12 stats")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     sys.path.insert(0, str(ROOT))
-    from artuga.io import write_text_atomic
+    from artuga.core.io import write_text_atomic
 
     write_text_atomic(args.out, json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.out}")

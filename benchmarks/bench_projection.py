@@ -100,7 +100,7 @@ def main() -> None:
     print(f"z-buffer + render alone: {results['zbuffer_render_ms']['median_ms']:.2f} ms; "
           f"with --densify 2: {results['densify2_ms']['median_ms']:.2f} ms")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    from artuga.io import write_text_atomic
+    from artuga.core.io import write_text_atomic
 
     write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
     print(f"wrote {args.out}")

@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 
 #: pandas' default NA spellings (read_csv keep_default_na=True).
 NA_VALUES = frozenset(["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND",

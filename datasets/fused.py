@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
-from artuga.errors import DataError
-from artuga.io import atomic_path, write_text_atomic
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path, write_text_atomic
 
 DATASET_YAML = "dataset.yaml"
 LABELS = "labels.csv"

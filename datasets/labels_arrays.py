@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from artuga.core.errors import DataError
 from artuga.datasets.csvfast import is_na, read_table, to_float
-from artuga.errors import DataError
 
 BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
 LABEL_COLUMNS = ["image", *BOX_COLUMNS, "objectness"]

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path
 from artuga.datasets.csvfast import is_na, read_table, to_float
-from artuga.errors import DataError
-from artuga.io import atomic_path
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from artuga.core.errors import UsageError
 from artuga.datasets.fused import SPLITS
-from artuga.errors import UsageError
 
 
 def parse_ratios(text: str) -> tuple[float, float, float]:

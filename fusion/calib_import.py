@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 import yaml
-from artuga.errors import DataError
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path
 from artuga.fusion.calibration import (
     ROTATION_TOL,
     Calibration,
@@ -41,7 +42,6 @@ from artuga.fusion.calibration import (
     calibration_from_dict,
     camera_from_dict,
 )
-from artuga.io import atomic_path
 
 
 def _read_text(path: Path) -> str:

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 import yaml
-from artuga.errors import DataError
-from artuga.io import write_text_atomic
+from artuga.core.errors import DataError
+from artuga.core.io import write_text_atomic
 
 ROTATION_TOL = 1e-4  # SPEC 2.2: real files round to ~6 digits
 DIST_LENGTHS = (4, 5, 8, 12, 14)

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from artuga.errors import DataError
-from artuga.io import atomic_path
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path
 
 CLOUD_SUFFIXES = (".pcd", ".ply", ".bin")
 INTENSITY_NAMES = ("intensity", "intensities", "reflectance", "scalar_intensity", "remission", "i")

@@ -36,9 +36,9 @@ from typing import Any
 
 import cv2
 import numpy as np
+from artuga.core.errors import DataError
 from artuga.datasets.capture import CaptureLayout
 from artuga.datasets.synth import marker
-from artuga.errors import DataError
 from artuga.fusion.calibration import Calibration, CameraModel, load_calibration
 
 HIGH_INTENSITY = 120.0  # retro-reflective returns (white field ~160, ring ~240; diffuse <= 100)

@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.fusion import projection as pj
 from artuga.fusion.calibration import Calibration, CameraModel
 
@@ -435,7 +435,7 @@ def _init_worker(calib: Calibration, root: str, out: str, config: FuseConfig) ->
 def _work(job: tuple[str, float | None]) -> FrameResult:
     """Fuse one frame in a worker; never raises for a bad modality (returns status skipped)."""
     import cv2
-    from artuga.io import write_bytes_atomic
+    from artuga.core.io import write_bytes_atomic
 
     frame, altitude = job
     calib: Calibration = _WORKER["calib"]
@@ -530,11 +530,11 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
     from concurrent.futures import ProcessPoolExecutor
 
     import pandas as pd
+    from artuga.core.errors import OutputError
+    from artuga.core.io import write_text_atomic
     from artuga.datasets.capture import CaptureLayout
     from artuga.datasets.fused import LABEL_COLUMNS, DatasetInfo, write_dataset_info, write_labels
-    from artuga.errors import OutputError
     from artuga.fusion.calibration import load_calibration
-    from artuga.io import write_text_atomic
 
     t0 = time.perf_counter()
     root = Path(capture)

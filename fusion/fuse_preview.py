@@ -11,13 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 
 
 def write_preview(dataset: str | Path, out: str | Path, rows: int = 4, scale: int = 2) -> None:
     import cv2
+    from artuga.core.io import atomic_path
     from artuga.datasets.fused import read_labels
-    from artuga.io import atomic_path
 
     root = Path(dataset)
     labels = read_labels(root / "labels.csv", root)

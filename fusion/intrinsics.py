@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 import yaml
-from artuga.errors import DataError
+from artuga.core.errors import DataError
+from artuga.core.io import write_text_atomic
 from artuga.fusion.calibration import CameraModel, camera_from_dict
-from artuga.io import write_text_atomic
 
 SUBPIX_WINDOW = (11, 11)
 SUBPIX_CRITERIA = (3, 30, 1e-4)  # cv2.TERM_CRITERIA_EPS | MAX_ITER, 30 iterations, 1e-4 px

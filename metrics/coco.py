@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.metrics.boxes import coco_pair_iou
 
 STAT_KEYS = ["AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl"]

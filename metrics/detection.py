@@ -30,7 +30,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.metrics.boxes import coco_pair_iou, xyxy_to_xywh
 from artuga.metrics.coco import greedy_match, single_class_ap
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from artuga.errors import DataError, UsageError
+from artuga.core.errors import DataError, UsageError
 from artuga.metrics.paper import ABLATION, MODALITIES
 
 if TYPE_CHECKING:

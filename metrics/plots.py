@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from artuga.io import atomic_path
+from artuga.core.io import atomic_path
 from artuga.metrics.curves import ConfidenceCurves
 
 

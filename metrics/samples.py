@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from artuga.io import atomic_path
+from artuga.core.io import atomic_path
 from artuga.metrics.boxes import coco_pair_iou, xyxy_to_xywh
 
 #: Display order of the composite: R, G, B.

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from artuga.io import write_text_atomic
+from artuga.core.io import write_text_atomic
 
 #: (key, header) of the paper's Tables II/III, in order.
 PAPER_COLUMNS: list[tuple[str, str]] = [("tpr", "TPR"), ("recall", "Recall"), ("f1", "F1-Score"),

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from artuga.errors import DataError
-from artuga.io import atomic_path
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path
 from artuga.model.vital import ViTAL, ViTALConfig
 
 FORMAT = "artuga.vital"

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import pandas as pd
 import torch
+from artuga.core.errors import DataError
 from artuga.datasets.fused import (
     BOX_COLUMNS,
     LABELS,
@@ -24,7 +25,6 @@ from artuga.datasets.fused import (
     read_labels,
     resolve_image,
 )
-from artuga.errors import DataError
 from torch.utils.data import Dataset
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from artuga.errors import OutputError
-from artuga.io import atomic_path
+from artuga.core.errors import OutputError
+from artuga.core.io import atomic_path
 from artuga.model.checkpoint import model_from_checkpoint
 from artuga.model.vital import ViTALInference
 
@@ -56,7 +56,7 @@ def export_onnx(model_path: str | Path, onnx_path: str | Path, opset: int = OPSE
 def onnx_session(path: str | Path, threads: int | None = None) -> Any:
     """An onnxruntime CPU InferenceSession (DataError naming the file when it is not an ONNX model)."""
     import onnxruntime as ort
-    from artuga.errors import DataError
+    from artuga.core.errors import DataError
 
     path = Path(path)
     if not path.is_file():

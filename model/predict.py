@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from artuga.core.errors import DataError, UsageError
+from artuga.core.io import atomic_path
 from artuga.datasets.fused import LABELS, read_dataset_info, read_labels
-from artuga.errors import DataError, UsageError
-from artuga.io import atomic_path
 from artuga.model.data import FusedDataset
 from artuga.model.train import pick_device, predict_arrays, predictions_frame
 

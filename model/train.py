@@ -29,9 +29,9 @@ import numpy as np
 import pandas as pd
 import torch
 import torch.distributed as dist
-from artuga.console import info, warn
-from artuga.errors import DataError, OutputError, UsageError
-from artuga.io import write_text_atomic
+from artuga.core.console import info, warn
+from artuga.core.errors import DataError, OutputError, UsageError
+from artuga.core.io import write_text_atomic
 from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint
 from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.losses import BOX_LOSSES, detection_loss
@@ -225,7 +225,7 @@ def plot_results(path: Path, history: list[dict[str, Any]]) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from artuga.io import atomic_path
+    from artuga.core.io import atomic_path
 
     df = pd.DataFrame(history, columns=RESULTS_COLUMNS)
     fig, axes = plt.subplots(1, 4, figsize=(18, 4))

@@ -26,7 +26,7 @@ from artuga.augment.dataset import PAPER_GROWTH, plan_copies
 from artuga.augment.demo import demo_image
 from artuga.augment.fog import optical_depth, smooth_noise
 from artuga.augment.ranges import parse_modalities, parse_percent_range, parse_probability
-from artuga.errors import UsageError
+from artuga.core.errors import UsageError
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

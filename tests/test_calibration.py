@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.fusion.calib_import import (
     calibration_from_kitti,
     calibration_from_pjlab,

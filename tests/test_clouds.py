@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.fusion.clouds import (
     parse_pcd_header,
     pcd_bytes,

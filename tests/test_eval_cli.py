@@ -234,9 +234,9 @@ LABEL_CASES = [
 
 @pytest.mark.parametrize("body", LABEL_CASES)
 def test_label_arrays_match_read_labels(tmp_path, body):
+    from artuga.core.errors import DataError
     from artuga.datasets.fused import read_labels
     from artuga.datasets.labels_arrays import read_label_arrays
-    from artuga.errors import DataError
 
     path = tmp_path / "labels.csv"
     path.write_text(body)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.metrics import SPEC_KEYS, evaluate
 from artuga.metrics.boxes import box_area, box_iou, coco_pair_iou, paired_iou, xywh_to_xyxy, xyxy_to_xywh
 

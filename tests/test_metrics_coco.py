@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from artuga.errors import DataError
+from artuga.core.errors import DataError
 from artuga.metrics import evaluate
 from artuga.metrics.coco import STAT_KEYS, evaluate_coco_files, load_coco_dt, load_coco_gt
 from hypothesis import HealthCheck, given, settings

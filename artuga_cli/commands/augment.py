@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from artuga.console import emit_json, info, progress
-from artuga.errors import UsageError
+from artuga.core.console import emit_json, info, progress
+from artuga.core.errors import UsageError
 
 EXAMPLES = """
 Without --data and --out it reads ./dataset and writes ./dataset_aug (--data with "_aug" \
@@ -107,7 +107,7 @@ def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> 
     info_ = read_dataset_info(data)
     df = read_labels(data / LABELS, data)
     if len(df) == 0:
-        from artuga.errors import DataError
+        from artuga.core.errors import DataError
 
         raise DataError("no images to preview", data / LABELS)
     pos = df[(df["objectness"] == 1) & (df["split"] == "train")]

@@ -6,8 +6,8 @@ import glob
 from pathlib import Path
 
 import typer
-from artuga.console import emit_json, info, warn
-from artuga.errors import DataError, UsageError
+from artuga.core.console import emit_json, info, warn
+from artuga.core.errors import DataError, UsageError
 from artuga.options import parse_size
 
 calibrate_app = typer.Typer(

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import typer
-from artuga.console import emit_json, err_console, info, is_quiet, progress, warn
+from artuga.core.console import emit_json, err_console, info, is_quiet, progress, warn
 
 EXTRINSICS_EXAMPLES = """
 Examples:

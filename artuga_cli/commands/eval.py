@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from artuga.console import emit_json, err_console
-from artuga.errors import DataError, UsageError
+from artuga.core.console import emit_json, err_console
+from artuga.core.errors import DataError, UsageError
 
 if TYPE_CHECKING:
     import pandas as pd

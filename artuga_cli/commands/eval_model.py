@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from artuga.console import emit_json, err_console, info, progress
-from artuga.errors import OutputError, UsageError
+from artuga.core.console import emit_json, err_console, info, progress
+from artuga.core.errors import OutputError, UsageError
 
 if TYPE_CHECKING:
     from artuga.commands.eval import EvalSettings
@@ -193,8 +193,8 @@ def run_model_eval(opts: ModelEvalOptions, settings: EvalSettings) -> dict[str, 
     """Run the conditions, write the output folder, print the table (or the JSON); return the payload."""
     import numpy as np
     from artuga.commands.eval import metrics_row, write_plots
+    from artuga.core.io import atomic_dir, write_text_atomic
     from artuga.datasets.predictions import write_predictions
-    from artuga.io import atomic_dir, write_text_atomic
     from artuga.metrics.detection import Prepared
     from artuga.metrics.model_eval import (
         ModelRunner,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from artuga.console import emit_json, info
+from artuga.core.console import emit_json, info
 
 EXAMPLES = """
 Examples:

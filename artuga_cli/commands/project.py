@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from artuga.console import emit_json, info, warn
-from artuga.errors import DataError, UsageError
+from artuga.core.console import emit_json, info, warn
+from artuga.core.errors import DataError, UsageError
 
 EXAMPLES = """
 Examples:
@@ -46,10 +46,10 @@ def project(
     """Project a LiDAR cloud into the visual (or thermal) camera and render it as an image."""
     import cv2
     import numpy as np
+    from artuga.core.io import atomic_path, write_text_atomic
     from artuga.fusion import projection as pj
     from artuga.fusion.calibration import load_calibration
     from artuga.fusion.clouds import read_cloud
-    from artuga.io import atomic_path, write_text_atomic
     from artuga.options import parse_size
 
     if render_mode not in pj.RENDER_MODES:

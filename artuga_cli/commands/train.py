@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from artuga.console import emit_json, info, progress
-from artuga.errors import UsageError
+from artuga.core.console import emit_json, info, progress
+from artuga.core.errors import UsageError
 
 EXAMPLES = """
 Examples:

@@ -21,6 +21,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+from artuga.core.errors import UsageError
+from artuga.core.io import atomic_dir, write_text_atomic
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name
 from artuga.datasets.synth import marker
 from artuga.datasets.synth.pcd import pcd_bytes
@@ -28,8 +30,6 @@ from artuga.datasets.synth.raycast import PAD_TOP
 from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
 from artuga.datasets.synth.rig import Rig, default_rig
 from artuga.datasets.synth.scene import project_points, sample_scene
-from artuga.errors import UsageError
-from artuga.io import atomic_dir, write_text_atomic
 
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from artuga.io import atomic_path
+from artuga.core.io import atomic_path
 
 
 def pcd_bytes(xyz: np.ndarray, intensity: np.ndarray) -> bytes:

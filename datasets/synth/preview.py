@@ -13,10 +13,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_path
 from artuga.datasets.capture import CaptureLayout
-from artuga.errors import DataError
 from artuga.fusion.calibration import Calibration, load_calibration
-from artuga.io import atomic_path
 
 TILE = (320, 240)
 

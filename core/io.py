@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from artuga.errors import OutputError
+from artuga.core.errors import OutputError
 
 PARTIAL_SUFFIX = ".partial"
 
