@@ -1,4 +1,4 @@
-"""`artuga augment` on a fused dataset folder (SPEC 2.3).
+"""`artuga augment` on a fused dataset folder (docs/formats.md#dataset).
 
 Writes the originals plus augmented copies of each training image; val and
 test images are copied byte for byte. Copy ``k`` (1-based) of the image in

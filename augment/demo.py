@@ -1,4 +1,4 @@
-"""A small synthetic fused dataset (SPEC 2.3) for tests, benchmarks and the docs figure.
+"""A small synthetic fused dataset (docs/formats.md#dataset) for tests, benchmarks and the docs figure.
 
 Not a simulator (that is `artuga synth`): just enough structure to see what
 each transform does. Visual: textured ground and a black-and-white square

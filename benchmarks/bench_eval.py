@@ -4,7 +4,7 @@ Generates (seeded) 10,000 images, ~15 % negatives, 0-3 predictions each, writes
 labels.csv and predictions.csv, then times as whole subprocesses, interleaved:
 
 - ours: ``python -m artuga eval --labels labels.csv --predictions predictions.csv --json``
-  (reads and validates both CSVs, computes every SPEC section 3 metric);
+  (reads and validates both CSVs, computes every docs/metrics.md metric);
 - pycocotools: a script that reads the same two CSVs with pandas, converts them to
   COCO dicts (images numbered in labels order, area = w*h), runs
   COCOeval(bbox).evaluate/accumulate/summarize and prints AP50 and AP50:95.

@@ -31,7 +31,7 @@ def artuga(*args: str) -> subprocess.CompletedProcess:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--capture", type=Path, help="an existing capture folder (SPEC 2.1)")
+    ap.add_argument("--capture", type=Path, help="an existing capture folder (docs/formats.md#capture)")
     ap.add_argument("--frames", type=int, default=48, help="frames to synthesise when --capture is not given")
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--repeat", type=int, default=1)

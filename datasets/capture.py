@@ -1,4 +1,4 @@
-"""The raw capture folder (SPEC 2.1): where each modality of each frame lives.
+"""The raw capture folder (docs/formats.md#capture): where each modality of each frame lives.
 
     capture/
       calibration.yaml

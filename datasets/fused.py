@@ -1,4 +1,4 @@
-"""The fused dataset folder (SPEC 2.3): dataset.yaml, images/, labels.csv.
+"""The fused dataset folder (docs/formats.md#dataset): dataset.yaml, images/, labels.csv.
 
     dataset/
       dataset.yaml   name, image_size [W, H], channels [visual, thermal, lidar], (source, seed, counts)

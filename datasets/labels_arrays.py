@@ -50,7 +50,7 @@ def _leaves(rel: str) -> bool:
 
 
 def read_label_arrays(path: str | Path) -> LabelArrays:
-    """Read and validate labels.csv (SPEC 2.3) into arrays; errors name the file and row."""
+    """Read and validate labels.csv (docs/formats.md#dataset) into arrays; errors name the file and row."""
     path = Path(path)
     header, t = read_table(path)
     missing = [c for c in LABEL_COLUMNS if c not in header]

@@ -1,4 +1,4 @@
-"""predictions.csv (SPEC 2.4): ``image,score,xmin,ymin,xmax,ymax``.
+"""predictions.csv (docs/formats.md#predictions): ``image,score,xmin,ymin,xmax,ymax``.
 
 Zero or more rows per image; ``score`` in [0, 1] is the objectness; boxes are
 float xyxy pixels of the image (continuous coordinates). ``artuga predict`` and

@@ -1,4 +1,4 @@
-"""calibration.yaml (SPEC 2.2): camera models and the extrinsics between sensors.
+"""calibration.yaml (docs/formats.md#calibration): camera models and the extrinsics between sensors.
 
 Camera frames follow OpenCV (x right, y down, z forward). ``T_visual_lidar``
 maps a point in the LiDAR frame into the visual camera frame;
@@ -17,7 +17,7 @@ import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
 
-ROTATION_TOL = 1e-4  # SPEC 2.2: real files round to ~6 digits
+ROTATION_TOL = 1e-4  # docs/formats.md#calibration: real files round to ~6 digits
 DIST_LENGTHS = (4, 5, 8, 12, 14)
 
 

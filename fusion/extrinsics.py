@@ -811,7 +811,7 @@ def _read_thermal(path: Path) -> np.ndarray | None:
 
 
 def calibrate_extrinsics(capture: str | Path, progress=None) -> ExtrinsicsResult:
-    """Solve T_visual_lidar and T_visual_thermal from a capture of the ArTuga pad (SPEC 2.1 layout).
+    """Solve T_visual_lidar and T_visual_thermal from a capture of the ArTuga pad (docs/formats.md#capture layout).
 
     Intrinsics come from the capture's calibration.yaml; its extrinsics are used only as
     the starting guess (to find the pad in the thermal image and in the cloud).

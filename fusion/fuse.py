@@ -1,6 +1,6 @@
-"""Early fusion (SPEC 2.3): one 3-channel image per frame, (visual, thermal, LiDAR) in the visual camera.
+"""Early fusion (docs/formats.md#dataset): one 3-channel image per frame, (visual, thermal, LiDAR) in the visual camera.
 
-Per frame of a raw capture (SPEC 2.1):
+Per frame of a raw capture (docs/formats.md#capture):
 
 visual
     The visual PNG as grey (BGR -> Y with OpenCV's weights; 16-bit scaled to 8).
@@ -29,7 +29,7 @@ LiDAR
     default (intensity_max 255), nearest return per pixel, ``lidar_densify``
     pixels of nearest-return dilation (default 1); 0 = no return.
 
-The three channels are stacked in SPEC order (array channel 0 visual, 1
+The three channels are stacked in the documented channel order (array channel 0 visual, 1
 thermal, 2 LiDAR; ``cv2.imwrite`` stores channel 0 in the PNG's blue slot, so
 ``cv2.imread`` gives the same array back) and fitted to ``size`` x ``size``:
 ``letterbox`` (default: scale to fit, centre, pad with 0; the whole field of
@@ -483,7 +483,7 @@ def list_frames(root: Path) -> tuple[list[str], dict[str, float]]:
         return list(df["frame"]), alt
     visual = root / "visual"
     if not visual.is_dir():
-        raise DataError("neither frames.csv nor visual/ found (not a capture folder, SPEC 2.1)", root)
+        raise DataError("neither frames.csv nor visual/ found (not a capture folder, docs/formats.md#capture)", root)
     return sorted(p.stem for p in visual.glob("*.png")), {}
 
 

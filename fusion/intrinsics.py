@@ -10,7 +10,7 @@ corners. ``cv2.calibrateCamera`` then solves K and the distortion (k1 k2 p1 p2
 k3 by default); the per-view error is the RMS reprojection error of that view's
 corners, the overall RMS the one OpenCV returns (over all corners).
 
-camera.yaml (the camera part of calibration.yaml, SPEC 2.2, plus a report)::
+camera.yaml (the camera part of calibration.yaml, docs/formats.md#calibration, plus a report)::
 
     width: 640
     height: 480
@@ -60,7 +60,8 @@ class IntrinsicsResult:
         return out
 
     def save(self, path: str | Path) -> None:
-        head = "# camera.yaml: width/height/K/dist are the camera block of calibration.yaml (SPEC 2.2)\n"
+        head = ("# camera.yaml: width/height/K/dist are the camera block of calibration.yaml "
+                "(docs/formats.md#calibration)\n")
         body = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=120)
         write_text_atomic(path, head + body)
 

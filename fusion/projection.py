@@ -13,7 +13,7 @@ Conventions
   of pixel (row r, column c) is at (u, v) = (c, r), so the pixel covers
   u in [c - 0.5, c + 0.5). A point is inside a W x H image when
   -0.5 <= u < W - 0.5 and -0.5 <= v < H - 0.5, and falls into column
-  floor(u + 0.5), row floor(v + 0.5). (SPEC 2.3's continuous box coordinates put
+  floor(u + 0.5), row floor(v + 0.5). (the docs/formats.md#dataset  continuous box coordinates put
   the centre of pixel c at c + 0.5: add 0.5 to convert.)
 * Z-buffer: every pixel keeps its nearest return (smallest camera z).
 * Rendered values: 0 means "no return"; a return is at least 1. ``depth`` is the

@@ -2,7 +2,7 @@
 
 - :func:`pr_curve`: COCO's interpolated precision at IoU 0.5 on its 101 recall
   points (the curve whose mean is AP50), for one category.
-- :func:`confidence_curves`: precision, recall and F1 of the SPEC section 3
+- :func:`confidence_curves`: precision, recall and F1 of the docs/metrics.md
   TP/FP/FN counts as the confidence threshold tau sweeps [0, 1]. Greedy matching
   by score is sequential, so the predictions kept at a threshold are a prefix of
   each image's score order and one matching of all predictions gives every

@@ -1,4 +1,4 @@
-"""SPEC section 3 detection metrics on labels + predictions tables.
+"""docs/metrics.md detection metrics on labels + predictions tables.
 
 ``labels``: image, xmin, ymin, xmax, ymax, objectness (NaN boxes for negatives;
 one or more rows per image, every objectness-1 row is a ground-truth box).
@@ -38,8 +38,8 @@ if TYPE_CHECKING:
     import pandas as pd
 
 BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
-#: Keys SPEC section 3 fixes for ``artuga eval --json`` (evaluate() returns more).
-SPEC_KEYS = ["n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
+#: Keys docs/metrics.md fixes for ``artuga eval --json`` (evaluate() returns more).
+EVAL_JSON_KEYS = ["n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
              "acc_obj", "acc_box"]
 
 
@@ -145,7 +145,7 @@ def top_iou(prep: Prepared) -> np.ndarray:
 
 def evaluate(labels: pd.DataFrame, predictions: pd.DataFrame, conf: float = 0.5, iou: float = 0.5,
              alpha: float = 0.5, w: float = 0.5) -> dict[str, Any]:
-    """All SPEC section 3 metrics of ``predictions`` against ``labels``.
+    """All docs/metrics.md metrics of ``predictions`` against ``labels``.
 
     labels: DataFrame with image, xmin, ymin, xmax, ymax, objectness (as returned by
     ``artuga.datasets.fused.read_labels``); predictions: DataFrame with image, score,
@@ -154,7 +154,7 @@ def evaluate(labels: pd.DataFrame, predictions: pd.DataFrame, conf: float = 0.5,
     leaves it open: 0.5 weighs positives and negatives equally); ``w``: weight of
     acc_box in acc (0.5).
 
-    Returns a dict with the SPEC keys (n_images, n_positive, tpr, tnr, recall,
+    Returns a dict with the documented JSON keys (n_images, n_positive, tpr, tnr, recall,
     precision, f1, ap50, ap50_95, acc_obj, acc_box) plus acc, n_negative,
     n_predictions, tp, fp, fn, conf, iou. Raises DataError when a prediction names
     an image the labels do not have.

@@ -10,7 +10,7 @@ Used by ``artuga eval --model CKPT --data DIR`` (``--disable``, ``--ablation``, 
   ``numpy.random.default_rng([seed, condition_index, row])`` (same seed, same bytes,
   whatever the batch size), then the disabled channels set to 0.
 - :class:`ModelRunner` loads the checkpoint (``artuga.model.checkpoint``) and returns
-  SPEC 2.4 predictions (one row per image). Images are resized to the model input
+  docs/formats.md#predictions predictions (one row per image). Images are resized to the model input
   exactly as ``artuga.model.data.FusedDataset`` does (so the predictions equal
   ``artuga predict``'s) and decoded with ``artuga.model.train.predictions_frame``.
 
@@ -227,7 +227,7 @@ class ModelRunner:
 
     def predict(self, images: np.ndarray, channels: Sequence[str], names: Sequence[str],
                 size: tuple[int, int]) -> pd.DataFrame:
-        """SPEC 2.4 predictions (image, score, xmin, ymin, xmax, ymax), one row per image, pixels of ``size``."""
+        """Predictions (docs/formats.md#predictions), one row per image, pixels of ``size``."""
         import torch
         from artuga.model.train import predictions_frame
 

@@ -1,4 +1,4 @@
-"""A torch Dataset over a fused dataset folder (SPEC 2.3).
+"""A torch Dataset over a fused dataset folder (docs/formats.md#dataset).
 
 Each item is ``(image, objectness, box, index)``: image (3, S, S) float32 in [0, 1] resized
 to the model input size S (cv2 INTER_AREA), channel i = dataset.yaml's channel i (or

@@ -1,4 +1,4 @@
-"""Inference over a fused dataset: predictions.csv (SPEC 2.4), one row per image.
+"""Inference over a fused dataset: predictions.csv (docs/formats.md#predictions), one row per image.
 
 ``predict_dataset`` runs a checkpoint (PyTorch) or an exported ONNX model (onnxruntime)
 over the images of a split, optionally zeroing modalities (``disable``, channel names of
@@ -105,7 +105,8 @@ def predict_capture(
     fit: str = "letterbox",
     workers: int = 1,
 ) -> pd.DataFrame:
-    """Fuse a raw capture on the fly (``artuga fuse`` defaults), detect, write detections.csv (SPEC 2.5).
+    """Fuse a raw capture on the fly (``artuga fuse`` defaults), detect, write detections.csv
+    (docs/formats.md#detections).
 
     Boxes are mapped back from the fused raster to visual-camera pixels (inverse of the fuse
     fit, clipped to the image); frames the fuser skipped get no row.

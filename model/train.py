@@ -1,4 +1,4 @@
-"""Training ViTAL with the paper's recipe (SPEC 4): AdamW, ReduceLROnPlateau, early stopping.
+"""Training ViTAL with the paper's recipe (docs/model.md): AdamW, ReduceLROnPlateau, early stopping.
 
 ``train(TrainOptions)`` writes into RUNDIR:
 
@@ -189,7 +189,7 @@ def predict_arrays(model: torch.nn.Module, dataset: FusedDataset, device: torch.
 
 def predictions_frame(images: Iterable[str], obj: torch.Tensor, box: torch.Tensor, width: float,
                       height: float) -> pd.DataFrame:
-    """SPEC 2.4 predictions (image, score, xmin, ymin, xmax, ymax), one row per image, pixels."""
+    """docs/formats.md#predictions predictions (image, score, xmin, ymin, xmax, ymax), one row per image, pixels."""
     score, xyxy = decode(obj, box, width, height)
     xyxy_np = xyxy.double().numpy()
     return pd.DataFrame({"image": list(images), "score": score.double().numpy(),

@@ -1,4 +1,4 @@
-"""ViTAL: the paper's multimodal vision transformer for landing-marker detection (SPEC 4).
+"""ViTAL: the paper's multimodal vision transformer for landing-marker detection (docs/model.md#reading-of-the-paper).
 
     input (N, 3, S, S) float in [0, 1], channels (visual, thermal, lidar) as dataset.yaml
       -> three independent stems, one per channel: 3 x [ResBlock(c_in -> w_i) + ReLU + maxpool 2]

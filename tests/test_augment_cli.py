@@ -130,7 +130,7 @@ def test_same_seed_same_bytes_for_any_workers(cli, dataset, tmp_path):
 
 def test_default_copies_grow_about_7_5x_and_default_folders(cli, dataset, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, _, stderr = cli("augment", "--fog", "50-90")  # SPEC: this form works as written
+    code, _, stderr = cli("augment", "--fog", "50-90")  # the contract: this form works as written
     assert code == 0, stderr
     res = pd.read_csv(tmp_path / "dataset_aug" / "labels.csv")
     assert len(res) == round(10 * 6890 / 914)

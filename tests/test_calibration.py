@@ -47,7 +47,7 @@ def _rotz(a: float) -> np.ndarray:
 
 
 def test_rotation_tolerance_is_1e4_as_spec() -> None:
-    # SPEC 2.2 overrides the 1e-6: real files round to ~6 digits (PJLab is off by 9e-7)
+    # docs/formats.md#calibration overrides the 1e-6: real files round to ~6 digits (PJLab is off by 9e-7)
     d = rig_dict()
     T = _rotz(0.3)
     T[0, 0] += 2e-5

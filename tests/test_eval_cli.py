@@ -29,7 +29,7 @@ FRAMES = """frame,timestamp,altitude_m
 000003,0.3,6.0
 000004,0.4,7.5
 """
-SPEC_JSON_KEYS = {"n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
+EVAL_JSON_KEYS = {"n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
                   "acc_obj", "acc_box"}
 
 
@@ -54,7 +54,7 @@ def test_json_has_spec_keys_and_hand_values(cli, files):
     code, out, err = cli("eval", "--labels", labels, "--predictions", preds, "--json")
     assert code == 0, err
     m = json.loads(out)
-    assert SPEC_JSON_KEYS <= set(m)
+    assert EVAL_JSON_KEYS <= set(m)
     assert (m["n_images"], m["n_positive"]) == (5, 3)
     assert m["tpr"] == pytest.approx(2 / 3)  # image 3's best score 0.2 < 0.5
     assert m["tnr"] == pytest.approx(0.5)  # image 2 fires at 0.6
@@ -83,7 +83,7 @@ def test_table_on_stderr_and_out_files(cli, files, tmp_path):
     for header in ("TPR", "Recall", "F1", "AP50", "AP50:95", "All"):
         assert header in err
     rows = json.loads((tmp_path / "res" / "m.json").read_text())["rows"]
-    assert rows[0]["condition"] == "All" and SPEC_JSON_KEYS <= set(rows[0])
+    assert rows[0]["condition"] == "All" and EVAL_JSON_KEYS <= set(rows[0])
     assert (tmp_path / "res" / "m.csv").read_text().startswith("condition,")
     assert "| All |" in (tmp_path / "res" / "m.md").read_text()
 

@@ -18,7 +18,7 @@ import pytest
 import torch
 import yaml
 from artuga.commands.eval_model import RUN_FILE
-from artuga.metrics import SPEC_KEYS
+from artuga.metrics import EVAL_JSON_KEYS
 from artuga.metrics.model_eval import Condition, ModelRunner, condition_images, load_split, run_condition
 from artuga.metrics.paper import ABLATION, WEATHER
 from artuga.model.train import TrainOptions, train
@@ -86,7 +86,7 @@ def _zero_channel_copy(src: Path, dst: Path, channel: int, order: list[int] | No
 def test_plain_eval_matches_predict_and_writes_files(cli, trained, tmp_path):
     ds, ckpt = trained
     result = _eval(cli, ckpt, ds, tmp_path / "e", "--split", "all")
-    for key in SPEC_KEYS:
+    for key in EVAL_JSON_KEYS:
         assert key in result, key
     assert result["condition"] == "All" and result["n_images"] == 24 and result["split"] == "all"
     out = tmp_path / "e"
@@ -143,7 +143,7 @@ def test_ablation_seven_rows(cli, trained, tmp_path):
     assert [r["condition"] for r in rows] == [a.condition for a in ABLATION]
     assert len(rows) == 7
     for r in rows:
-        for key in SPEC_KEYS:
+        for key in EVAL_JSON_KEYS:
             assert key in r, (r["condition"], key)
         assert r["n_images"] == plain["n_images"]
     all_row = rows[-1]
@@ -170,7 +170,7 @@ def test_weather_rows_and_seed(cli, trained, tmp_path):
     assert [r["condition"] for r in rows] == [w.condition for w in WEATHER]
     assert len(rows) == 10 and rows[-1]["condition"] == "No restrictions"  # 9 restrictions + the baseline
     for r in rows:
-        for key in SPEC_KEYS:
+        for key in EVAL_JSON_KEYS:
             assert key in r
     out = tmp_path / "w"
     for name in ["weather.csv", "weather.md", "weather.json", *FILES]:
@@ -288,7 +288,7 @@ def test_default_altitude_bands_keep_every_image(cli, trained, tmp_path):
 
 
 def test_defaults_latest_run_and_dataset(cli, trained, tmp_path, monkeypatch):
-    """`artuga eval --disable lidar` exactly as SPEC writes it: ./dataset, the latest run's best.pt, runs/eval/exp."""
+    """`artuga eval --disable lidar` as the README writes it: ./dataset, the latest run's best.pt, runs/eval/exp."""
     ds, ckpt = trained
     monkeypatch.chdir(tmp_path)
     code, _, err = cli("eval", "--disable", "lidar")

@@ -1,4 +1,4 @@
-"""SPEC section 3 metrics (artuga.metrics.evaluate) and box geometry, on hand-computed cases."""
+"""docs/metrics.md metrics (artuga.metrics.evaluate) and box geometry, on hand-computed cases."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from artuga.core.errors import DataError
-from artuga.metrics import SPEC_KEYS, evaluate
+from artuga.metrics import EVAL_JSON_KEYS, evaluate
 from artuga.metrics.boxes import box_area, box_iou, coco_pair_iou, paired_iou, xywh_to_xyxy, xyxy_to_xywh
 
 NAN = float("nan")
@@ -86,7 +86,7 @@ def test_perfect_detector():
     lab = labels([("a", 0, 0, 10, 10), ("b", 5, 5, 25, 30), ("c",), ("d", 1, 2, 3, 4), ("e",)])
     pr = preds([("a", 0.9, 0, 0, 10, 10), ("b", 0.8, 5, 5, 25, 30), ("d", 0.99, 1, 2, 3, 4)])
     m = evaluate(lab, pr)
-    assert set(SPEC_KEYS) <= set(m)
+    assert set(EVAL_JSON_KEYS) <= set(m)
     assert (m["n_images"], m["n_positive"], m["n_negative"]) == (5, 3, 2)
     for key in ("tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95", "acc_obj", "acc_box", "acc"):
         assert m[key] == pytest.approx(1.0), key

@@ -29,7 +29,8 @@ Examples:
 
 
 def augment(
-    data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder to read (SPEC 2.3)."),
+    data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder to read "
+                              "(docs/formats.md#dataset)."),
     out: Path | None = typer.Option(None, "--out", help="Folder to create (default: DATA_aug)."),
     copies: str | None = typer.Option(None, "--copies", metavar="K",
                                       help="Augmented copies per training image (default: grow 7.54x)."),

@@ -1,4 +1,4 @@
-"""`artuga calibrate`: import, export and solve camera calibrations (SPEC 2.2)."""
+"""`artuga calibrate`: import, export and solve camera calibrations (docs/formats.md#calibration)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from artuga.core.errors import DataError, UsageError
 from artuga.options import parse_size
 
 calibrate_app = typer.Typer(
-    help="Calibration files (calibration.yaml, SPEC 2.2): import from KITTI / ROS / PJLab, export to OpenCV, "
+    help="Calibration files (calibration.yaml, docs/formats.md#calibration): import from KITTI / ROS / PJLab, "
+    "export to OpenCV, "
     "solve camera intrinsics from chessboard views.",
     no_args_is_help=True,
 )

@@ -28,7 +28,7 @@ def _matrix(T) -> list[list[float]]:
 
 
 def extrinsics_cmd(
-    capture: Path = typer.Option(..., "--capture", help="Capture folder (SPEC 2.1) of pad views; its "
+    capture: Path = typer.Option(..., "--capture", help="Capture folder (docs/formats.md#capture) of pad views; its "
                                  "calibration.yaml gives the intrinsics and the starting extrinsics."),
     out: Path = typer.Option(..., "--out", help="calibration.yaml to write (intrinsics + solved extrinsics)."),
     truth: Path | None = typer.Option(None, "--truth", help="A reference calibration.yaml: also report the "

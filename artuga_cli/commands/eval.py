@@ -1,11 +1,11 @@
-"""`artuga eval`: detection metrics (SPEC section 3) and COCO bbox evaluation.
+"""`artuga eval`: detection metrics (docs/metrics.md) and COCO bbox evaluation.
 
 Extension points for the model-driven modes (``--model``, ``--disable``,
 ``--ablation``, ``--weather``): run the model once per condition into a
-predictions DataFrame (SPEC 2.4 columns: image, score, xmin, ymin, xmax, ymax), then
+predictions DataFrame (docs/formats.md#predictions columns: image, score, xmin, ymin, xmax, ymax), then
 
 - ``metrics_row(labels_df, predictions_df, EvalSettings(...), condition="LiDAR+Thermal")``
-  -> one row dict (``condition`` first, then the SPEC keys and more);
+  -> one row dict (``condition`` first, then the documented JSON keys and more);
 - ``show_rows(rows, title)`` prints the paper-layout table on stderr;
 - ``artuga.metrics.tables.write_tables(rows, stem)`` writes stem.csv/.md/.json;
 - ``write_plots([(condition, Prepared.from_frames(labels_df, predictions_df)), ...], folder, iou)``
@@ -250,9 +250,10 @@ def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings,
 
 
 def eval_(
-    labels: Path | None = typer.Option(None, "--labels", help="labels.csv of a fused dataset (SPEC 2.3)."),
+    labels: Path | None = typer.Option(None, "--labels",
+                                        help="labels.csv of a fused dataset (docs/formats.md#labels)."),
     predictions: Path | None = typer.Option(
-        None, "--predictions", help="predictions.csv: image,score,xmin,ymin,xmax,ymax (SPEC 2.4)."),
+        None, "--predictions", help="predictions.csv: image,score,xmin,ymin,xmax,ymax (docs/formats.md#predictions)."),
     coco_gt: Path | None = typer.Option(None, "--coco-gt", help="COCO ground-truth JSON (instances_*.json)."),
     coco_dt: Path | None = typer.Option(None, "--coco-dt",
                                         help="COCO bbox results JSON (a list of detections)."),
@@ -298,7 +299,7 @@ def eval_(
     threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (--model; default: "
                                        "torch's)."),
 ) -> None:
-    """Evaluate detections: TPR, TNR, recall, precision, F1, AP50, AP50:95 (SPEC 3), or COCO's 12 stats."""
+    """Evaluate detections: TPR, TNR, recall, precision, F1, AP50, AP50:95 (docs/metrics.md), or COCO's 12 stats."""
     from artuga.metrics.tables import json_safe, write_tables
 
     csv_mode = labels is not None or predictions is not None

@@ -1,4 +1,4 @@
-"""`artuga fuse`: raw capture -> fused 3-channel dataset (visual, thermal, LiDAR), SPEC 2.3."""
+"""`artuga fuse`: raw capture -> fused 3-channel dataset (visual, thermal, LiDAR), docs/formats.md#dataset."""
 
 from __future__ import annotations
 
@@ -34,8 +34,9 @@ def _parse_range(text: str) -> tuple[float, float] | None:
 
 
 def fuse(
-    capture: Path = typer.Option(Path("capture"), "--capture", help="Raw capture folder (SPEC 2.1)."),
-    out: Path = typer.Option(Path("dataset"), "--out", help="Dataset folder to write (SPEC 2.3); a rerun resumes."),
+    capture: Path = typer.Option(Path("capture"), "--capture", help="Raw capture folder (docs/formats.md#capture)."),
+    out: Path = typer.Option(Path("dataset"), "--out",
+                             help="Dataset folder to write (docs/formats.md#dataset); a rerun resumes."),
     size: int = typer.Option(160, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
     workers: int = typer.Option(1, "--workers", min=1, max=64, help="Worker processes (output does not depend on it)."),
     fit: str = typer.Option("letterbox", "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),

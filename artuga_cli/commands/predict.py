@@ -1,4 +1,4 @@
-"""`artuga predict`: run a trained ViTAL over a fused dataset -> predictions.csv (SPEC 2.4)."""
+"""`artuga predict`: run a trained ViTAL over a fused dataset -> predictions.csv (docs/formats.md#predictions)."""
 
 from __future__ import annotations
 
@@ -23,9 +23,10 @@ def predict(
     model: Path | None = typer.Option(
         None, "--model", help="Checkpoint written by `artuga train` (best.pt)."
     ),
-    data: Path | None = typer.Option(None, "--data", help="Fused dataset folder (SPEC 2.3)."),
+    data: Path | None = typer.Option(None, "--data", help="Fused dataset folder (docs/formats.md#dataset)."),
     capture: Path | None = typer.Option(
-        None, "--capture", help="Raw capture folder -> detections.csv (SPEC 2.5); needs `artuga fuse`."
+        None, "--capture", help="Raw capture folder -> detections.csv (docs/formats.md#detections); "
+        "needs `artuga fuse`."
     ),
     split: str = typer.Option("all", "--split", help="train, val, test or all."),
     out: Path = typer.Option(Path("predictions.csv"), "--out", help="Output CSV."),

@@ -20,7 +20,7 @@ Examples:
 
 
 def project(
-    calibration: Path = typer.Option(..., "--calibration", help="calibration.yaml (SPEC 2.2)."),
+    calibration: Path = typer.Option(..., "--calibration", help="calibration.yaml (docs/formats.md#calibration)."),
     cloud: Path = typer.Option(..., "--cloud", help="Point cloud: .pcd, .ply or KITTI .bin (LiDAR frame)."),
     image: Path | None = typer.Option(None, "--image",
                                       help="Camera image: gives the size (and the overlay)."),

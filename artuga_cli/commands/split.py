@@ -17,7 +17,7 @@ Examples:
 
 
 def split(
-    data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder (SPEC 2.3)."),
+    data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder (docs/formats.md#dataset)."),
     ratios: str = typer.Option("80/10/10", "--ratios", help="train/val/test proportions."),
     seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same split."),
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout."),

@@ -22,7 +22,7 @@ Examples:
 
 
 def synth(
-    out: Path = typer.Option(..., "--out", help="Capture folder to create (SPEC 2.1)."),
+    out: Path = typer.Option(..., "--out", help="Capture folder to create (docs/formats.md#capture)."),
     frames: int = typer.Option(..., "--frames", min=1, help="Number of frames to simulate."),
     seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same bytes."),
     workers: int = typer.Option(1, "--workers", min=1, help="Worker processes (output does not depend on it)."),

@@ -44,7 +44,7 @@ def train(
     data: Path = typer.Option(
         Path("dataset"),
         "--data",
-        help="Fused dataset folder (SPEC 2.3) with train and val splits. Default: ./dataset.",
+        help="Fused dataset folder (docs/formats.md#dataset) with train and val splits. Default: ./dataset.",
     ),
     preset: str = typer.Option("auto", "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
     epochs: int | None = typer.Option(

@@ -1,4 +1,4 @@
-"""`artuga synth`: generate a raw capture (SPEC 2.1) from the simulated rig.
+"""`artuga synth`: generate a raw capture (docs/formats.md#capture) from the simulated rig.
 
 Each frame draws everything from its own generator seeded by (seed, frame), and
 the positive/negative plan is fixed by the seed up front, so the bytes written do
@@ -59,12 +59,13 @@ class SynthConfig:
 
 
 def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
-    """Visual-pixel xyxy box of the pad top (SPEC continuous coordinates, clipped to the image) and the
+    """Visual-pixel xyxy box of the pad top (continuous pixel coordinates, docs/formats.md#conventions,
+    clipped to the image) and the
     full projected area (px^2)."""
     uv, z = project_points(scene_pose, rig, marker.marker_outline())
     if (z <= 0.05).any():
         return None
-    # OpenCV puts pixel c's centre at u = c; SPEC 2.3 boxes are continuous coordinates in which
+    # OpenCV puts pixel c's centre at u = c; docs/formats.md#dataset boxes are continuous coordinates in which
     # pixel c covers [c, c + 1), so its centre is c + 0.5.
     uv = uv + 0.5
     W, H = rig.visual.width, rig.visual.height
