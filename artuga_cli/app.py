@@ -27,6 +27,7 @@ from artuga.core.errors import ArtugaError
 # Command modules in pipeline order; each defines ``register(app)``.
 COMMAND_MODULES = [
     "artuga.commands.synth",
+    "artuga.commands.ingest",
     "artuga.commands.split",
     "artuga.commands.calibrate",
     "artuga.commands.project",
