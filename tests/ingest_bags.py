@@ -88,6 +88,23 @@ class BagTruth:
     incomplete: list[int]
 
 
+_SYNTH: dict[tuple, Path] = {}
+
+
+def synth_capture(tmp_path_factory, frames: int = 6, size: tuple[int, int] = (320, 240), seed: int = 5,
+                  calibration: bool = False) -> Path:
+    """A small `artuga synth` capture, made once per test session for each set of arguments."""
+    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+
+    key = (frames, size, seed, calibration)
+    if key not in _SYNTH:
+        out = tmp_path_factory.mktemp("ingest_synth") / "capture"
+        generate_capture(out, SynthConfig(frames=frames, seed=seed, visual_size=size, calibration=calibration),
+                         workers=2 if calibration else 1)
+        _SYNTH[key] = out
+    return _SYNTH[key]
+
+
 def typestore_for(storage: str):
     if storage == "ros1":
         store = get_typestore(Stores.ROS1_NOETIC)

@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from artuga.datasets.synth.generate import SynthConfig, generate_capture
 from artuga.fusion.calibration import load_calibration
 from artuga.fusion.clouds import read_cloud
 from ingest_bags import LIDAR_TOPIC, THERMAL_TOPIC, VISUAL_TOPIC, BagSpec, BagTruth, write_capture_bag
+from ingest_bags import synth_capture as make_synth_capture
 
 TOPICS = ["--visual-topic", VISUAL_TOPIC, "--thermal-topic", THERMAL_TOPIC, "--lidar-topic", LIDAR_TOPIC]
 # thermal of frame 2 and LiDAR of frame 4 never recorded; frame 1's cloud arrives 3 s late
@@ -28,9 +28,7 @@ DROPS = {"thermal": {2}, "lidar": {4}}
 
 @pytest.fixture(scope="session")
 def synth_capture(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("ingest_synth") / "capture"
-    generate_capture(out, SynthConfig(frames=6, seed=5, visual_size=(320, 240)))
-    return out
+    return make_synth_capture(tmp_path_factory)
 
 
 def bag_name(storage: str) -> str:
