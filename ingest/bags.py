@@ -114,7 +114,7 @@ def topic_connections(reader: Any, topic: str, accepted: Sequence[str], option: 
     conns = [c for c in reader.connections if c.topic == topic]
     where = bag_path(reader.connections[0]) if reader.connections else Path(reader.paths[0])
     if not conns:
-        there = ", ".join(f"{t} ({s.msgtype})" for t, s in ((s.topic, s) for s in list_topics(reader)))
+        there = ", ".join(f"{s.topic} ({s.msgtype})" for s in list_topics(reader))
         raise DataError(f"{option} {topic}: no such topic; the topics there are: {there or 'none'}", where)
     bad = sorted({c.msgtype for c in conns if c.msgtype not in accepted})
     if bad:
