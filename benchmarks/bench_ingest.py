@@ -1,0 +1,134 @@
+"""Benchmark: `artuga ingest` throughput and peak memory against the bag's length.
+
+    .venv/bin/python benchmarks/bench_ingest.py            # N = 150 and 4N = 600 frames, ROS 1 and mcap
+    .venv/bin/python benchmarks/bench_ingest.py --quick    # N = 20, a check that it runs
+
+The frames are the issue's sizes: 720x540 BGR visual (bgr8), 640x512 16-bit thermal (mono16) and
+30,000-point clouds (Ouster-like PointCloud2, 48-byte points): six `artuga synth` frames, their clouds
+resampled to 30,000 points, written over and over into the bags by tests/ingest_bags.py (rosbags'
+writers, with jitter and out-of-order transport delays). Each ingest runs in its own process
+(`artuga ingest --json`); frames/s is the command's own figure (both passes, from opening the bag to
+the renamed capture), wall_s includes Python start-up and imports, cpu_s is the process's user + system
+time over all its threads, and the peak RSS is that process's (os.wait4). The steady rate and the CPU
+time per frame are taken between the N and 4N runs, so start-up cancels out; the CPU time hardly
+depends on what else the machine is running, the rates do. Memory flat in the bag's length means the
+4N run's peak RSS is about the N run's.
+Writes benchmarks/results/ingest.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(ROOT / "tests"))
+from ingest_bags import LIDAR_TOPIC, THERMAL_TOPIC, VISUAL_TOPIC, BagSpec, write_capture_bag  # noqa: E402
+from machine import machine_info, write_result  # noqa: E402
+
+TARGET_FPS = 100.0
+POINTS = 30_000
+SOURCE_FRAMES = 6
+
+
+def source_capture(root: Path) -> Path:
+    """Six synth frames at 720x540 / 640x512, clouds resampled to exactly POINTS points."""
+    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+    from artuga.fusion.clouds import read_cloud, write_pcd
+
+    cap = root / "source"
+    generate_capture(cap, SynthConfig(frames=SOURCE_FRAMES, seed=0, visual_size=(720, 540)), workers=2)
+    for pcd in sorted((cap / "lidar").glob("*.pcd")):
+        c = read_cloud(pcd)
+        idx = np.resize(np.arange(len(c)), POINTS)
+        write_pcd(pcd, c.xyz[idx], c.intensity[idx])
+    return cap
+
+
+def run_ingest(bag: Path, out: Path) -> dict:
+    exe = Path(sys.executable).with_name("artuga")
+    cmd = [str(exe), "ingest", "--bag", str(bag), "--visual-topic", VISUAL_TOPIC, "--thermal-topic", THERMAL_TOPIC,
+           "--lidar-topic", LIDAR_TOPIC, "--out", str(out), "--json", "--quiet"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    stdout, stderr = proc.stdout.read(), proc.stderr.read()
+    proc.stdout.close()
+    proc.stderr.close()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        sys.exit(f"ingest failed: {stderr.decode().strip()}")
+    summary = json.loads(stdout)
+    return {"frames": summary["frames"], "seconds": summary["seconds"], "fps": summary["fps"],
+            "wall_s": round(wall, 2), "cpu_s": round(usage.ru_utime + usage.ru_stime, 2),
+            "peak_rss_mb": round(usage.ru_maxrss / 1024, 1),
+            "workers": summary["workers"]}
+
+
+def bag_bytes(bag: Path) -> int:
+    return bag.stat().st_size if bag.is_file() else sum(p.stat().st_size for p in bag.rglob("*") if p.is_file())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=150, help="N: the short bag's frames (the long one has 4N)")
+    ap.add_argument("--storages", default="ros1,mcap")
+    ap.add_argument("--quick", action="store_true", help="N = 20: check that it runs")
+    ap.add_argument("--tmp", type=Path, default=None, help="where the bags go (default: the system temp folder)")
+    args = ap.parse_args()
+    n = 20 if args.quick else args.frames
+    tmp = Path(tempfile.mkdtemp(prefix="bench_ingest.", dir=args.tmp))
+    runs = []
+    try:
+        cap = source_capture(tmp)
+        for storage in args.storages.split(","):
+            for frames in (n, 4 * n):
+                repeat = -(-frames // SOURCE_FRAMES)
+                bag = tmp / (f"bag_{frames}.bag" if storage == "ros1" else f"bag_{frames}_{storage}")
+                t0 = time.perf_counter()
+                write_capture_bag(cap, bag, BagSpec(storage=storage, repeat=repeat, seed=1))
+                written = time.perf_counter() - t0
+                size = bag_bytes(bag)
+                r = run_ingest(bag, tmp / "out")
+                shutil.rmtree(tmp / "out")
+                shutil.rmtree(bag) if bag.is_dir() else bag.unlink()
+                run = {"storage": storage, "bag_mb": round(size / 1e6, 1), "bag_written_s": round(written, 1), **r}
+                runs.append(run)
+                print(f"{storage:6s} {r['frames']:5d} frames  bag {run['bag_mb']:7.1f} MB  {r['seconds']:6.2f} s  "
+                      f"{r['fps']:7.1f} frames/s  wall {r['wall_s']:6.2f} s  cpu {r['cpu_s']:6.2f} s  "
+                      f"peak RSS {r['peak_rss_mb']:7.1f} MB")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    flat, marginal, cpu_ms = {}, {}, {}
+    for storage in args.storages.split(","):
+        short, long_ = (r for r in runs if r["storage"] == storage)
+        flat[storage] = round(long_["peak_rss_mb"] / short["peak_rss_mb"], 3)
+        # the steady rate: the extra frames of the long bag over the extra seconds (start-up cancels out)
+        marginal[storage] = round((long_["frames"] - short["frames"]) / (long_["seconds"] - short["seconds"]), 1)
+        cpu_ms[storage] = round(1000 * (long_["cpu_s"] - short["cpu_s"]) / (long_["frames"] - short["frames"]), 2)
+    slowest = min(r["fps"] for r in runs if r["frames"] > n)
+    print(f"4N runs: slowest {slowest:.1f} frames/s, steady (4N - N frames over the extra seconds): {marginal} "
+          f"(target {TARGET_FPS:.0f}: {'met' if min(marginal.values()) >= TARGET_FPS else 'MISSED'}); "
+          f"peak RSS 4N / N: {flat}; CPU time per extra frame (ms, all threads): {cpu_ms}")
+    result = {"benchmark": "artuga ingest", "frame": {"visual": "720x540 bgr8", "thermal": "640x512 mono16",
+                                                       "lidar_points": POINTS, "point_step": 48},
+              "target_fps": TARGET_FPS, "n": n, "quick": args.quick, "runs": runs, "peak_rss_ratio_4n_over_n": flat,
+              "steady_fps": marginal, "cpu_ms_per_frame": cpu_ms, "meets_target": min(marginal.values()) >= TARGET_FPS,
+              "machine": machine_info()}
+    if not args.quick:
+        print(f"wrote {write_result('ingest', result)}")
+
+
+if __name__ == "__main__":
+    main()
