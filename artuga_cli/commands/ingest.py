@@ -81,8 +81,9 @@ def ingest(
     if as_json:
         emit_json(summary)
     else:
+        source = "CameraInfo and /tf_static" if summary["calibration"] == "bag" else summary["calibration"]
         info(f"wrote {summary['frames']} frames to {out} in {summary['seconds']:.1f} s ({summary['fps']} frames/s); "
-             f"calibration from {summary['calibration']}")
+             f"calibration from {source}")
 
 
 def _print_topics(paths: list[Path], topics, span) -> None:
