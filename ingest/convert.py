@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import time
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,8 @@ from artuga.ingest.options import IngestOptions
 from artuga.ingest.scan import Progress, Scan, scan
 from artuga.ingest.sync import SyncResult, synchronise
 
+# progress(items, total, description) -> items, e.g. artuga.core.console.progress
+Bar = Callable[[Iterable[Any], int, str], Iterable[Any]]
 LEFT_OUT_COLUMNS = ["visual_index", "stamp", "reason", "thermal_dt_ms", "lidar_dt_ms"]
 
 
@@ -105,7 +107,7 @@ def _write_message(role: str, msgtype: str, msg: Any, topic: str, bag: Path, pat
     return 0
 
 
-def _plan(sc: Scan, sync: SyncResult, window: np.ndarray, every: int) -> tuple[np.ndarray, dict[str, dict]]:
+def _plan(sync: SyncResult, window: np.ndarray, every: int) -> tuple[np.ndarray, dict[str, dict]]:
     """Frames kept after --every: (F, 3) message indices per role, and role -> {message index: frame}."""
     frames = window[sync.frames[:, 0]] if sync.frames.size else np.zeros(0, np.int64)
     rows = np.stack([frames, sync.frames[:, 1], sync.frames[:, 2]], axis=1) if frames.size else \
@@ -118,7 +120,7 @@ def _plan(sc: Scan, sync: SyncResult, window: np.ndarray, every: int) -> tuple[n
 def _pass2(reader: Any, sc: Scan, plan: dict[str, dict], root: Path, options: IngestOptions,
            sizes: dict[str, tuple[int, int]], progress: Progress | None, workers: int) -> int:
     layout = CaptureLayout(root)
-    paths = {"visual": layout.visual, "thermal": layout.thermal, "lidar": lambda f: root / "lidar" / f"{f}.pcd"}
+    paths = {"visual": layout.visual, "thermal": layout.thermal, "lidar": layout.lidar}
     by_id = {id(c): ts for ts in sc.topics.values() for c in reader.connections if c.topic == ts.topic}
     counters = dict.fromkeys(messages.ROLES, 0)
     stamps = {role: ts.stamp_array() for role, ts in sc.topics.items()}
@@ -170,7 +172,7 @@ def _left_out_csv(sc: Scan, sync: SyncResult, window: np.ndarray) -> str:
 
 
 def ingest(bag_paths: Sequence[Path], out: Path, options: IngestOptions, overwrite: bool = False,
-           progress: Progress | None = None, workers: int | None = None) -> dict[str, Any]:
+           progress: Bar | None = None, workers: int | None = None) -> dict[str, Any]:
     """Convert the bags into the capture folder ``out``; return the summary (docs/formats.md#json)."""
     options.check()
     t0 = time.perf_counter()
@@ -191,7 +193,7 @@ def ingest(bag_paths: Sequence[Path], out: Path, options: IngestOptions, overwri
                             options.calibration)
         window = select_window(sc, options)
         sync = synchronise(stamps["visual"][window], stamps["thermal"], stamps["lidar"], options.max_skew_ns)
-        rows, plan = _plan(sc, sync, window, options.every)
+        rows, plan = _plan(sync, window, options.every)
         if not len(rows):
             raise DataError(f"no complete frame: none of the {window.size} visual messages has a thermal and a LiDAR "
                             f"message within {options.max_skew_ms:g} ms ({_reasons_text(sync)})", bag_paths[0])

@@ -189,3 +189,35 @@ def test_calibration_file_is_validated_and_copied(cli, recorded, synth_capture, 
     assert (tmp_path / "cap" / "calibration.yaml").read_bytes() == (synth_capture / "calibration.yaml").read_bytes()
     meta = yaml.safe_load((tmp_path / "cap" / "capture.yaml").read_text())
     assert meta["calibration"]["source"] == str(synth_capture / "calibration.yaml")
+
+
+def test_command_line_loads_no_bag_reader():
+    """`artuga --help` does not import rosbags or numpy for `ingest` (its defaults come from a light module)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, artuga.app; print(','.join(m for m in ('rosbags', 'numpy', 'artuga.ingest.convert') "
+            "if m in sys.modules))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == ""
+
+
+def test_split_ros1_bags_and_a_bare_mcap_file(cli, synth_capture, tmp_path):
+    """A recording split over two .bag files is read as one; a ROS 2 .mcap file without its folder too."""
+    first, second = tmp_path / "flight_0.bag", tmp_path / "flight_1.bag"
+    t0 = write_capture_bag(synth_capture, first, BagSpec(storage="ros1", frames=[0, 1, 2], seed=3))
+    t1 = write_capture_bag(synth_capture, second, BagSpec(storage="ros1", frames=[3, 4, 5], seed=4,
+                                                          camera_info=False, tf_static=False))
+    code, stdout, stderr = cli("ingest", "--bag", first, "--bag", second, *TOPICS, "--out", tmp_path / "cap",
+                               "--json")
+    assert code == 0, stderr
+    assert json.loads(stdout)["frames"] == 6
+    frames = pd.read_csv(tmp_path / "cap" / "frames.csv")
+    expected = sorted([t0.stamps["visual"][k] for k in t0.complete] + [t1.stamps["visual"][k] for k in t1.complete])
+    assert np.abs(frames["timestamp"].to_numpy() - np.array(expected) / 1e9).max() < 1e-6
+    folder = tmp_path / "flight_mcap"
+    write_capture_bag(synth_capture, folder, BagSpec(storage="mcap", frames=[0, 1]))
+    bare = next(folder.glob("*.mcap"))
+    code, stdout, stderr = cli("ingest", "--bag", bare, *TOPICS, "--out", tmp_path / "cap2", "--json")
+    assert code == 0, stderr
+    assert json.loads(stdout)["frames"] == 2
