@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 from artuga.core.errors import DataError
-from artuga.core.io import atomic_dir
+from artuga.core.io import atomic_dir, prepare_output_dir
 from artuga.ingest import bags, messages, rig
 from artuga.ingest.capture_io import (
     CALIBRATION,
@@ -107,6 +107,16 @@ def _write_message(role: str, msgtype: str, msg: Any, topic: str, bag: Path, pat
     return 0
 
 
+def _check_first_sizes(sc: Scan, sizes: dict[str, tuple[int, int]]) -> None:
+    """Compare each camera topic's first image with the calibration, before pass 2 writes anything."""
+    for role, size in sizes.items():
+        ts = sc.topics[role]
+        h, w = ts.first_shape[:2]
+        if (w, h) != size:
+            raise DataError(f"{ts.topic}: an image is {w}x{h} but calibration.yaml's {role} camera is "
+                            f"{size[0]}x{size[1]}", ts.bag)
+
+
 def _plan(sync: SyncResult, window: np.ndarray, every: int) -> tuple[np.ndarray, dict[str, dict]]:
     """Frames kept after --every: (F, 3) message indices per role, and role -> {message index: frame}."""
     frames = window[sync.frames[:, 0]] if sync.frames.size else np.zeros(0, np.int64)
@@ -178,6 +188,7 @@ def ingest(bag_paths: Sequence[Path], out: Path, options: IngestOptions, overwri
     t0 = time.perf_counter()
     bag_paths = [Path(p) for p in bag_paths]
     workers = workers or min(4, os.cpu_count() or 1)
+    prepare_output_dir(out, overwrite)  # refuse a non-empty --out before a long first pass, not after
     calib_file = rig.from_file(options.calibration) if options.calibration is not None else None
     with bags.open_bags(bag_paths) as reader:
         sc = scan(reader, options, None if progress is None else (lambda it, n: progress(it, n, "ingest: scan")))
@@ -191,14 +202,15 @@ def ingest(bag_paths: Sequence[Path], out: Path, options: IngestOptions, overwri
         if calib.thermal is None:
             raise DataError("the calibration has no thermal camera (a capture has visual, thermal and LiDAR)",
                             options.calibration)
+        sizes = {"visual": (calib.visual.width, calib.visual.height),
+                 "thermal": (calib.thermal.width, calib.thermal.height)}
+        _check_first_sizes(sc, sizes)
         window = select_window(sc, options)
         sync = synchronise(stamps["visual"][window], stamps["thermal"], stamps["lidar"], options.max_skew_ns)
         rows, plan = _plan(sync, window, options.every)
         if not len(rows):
             raise DataError(f"no complete frame: none of the {window.size} visual messages has a thermal and a LiDAR "
                             f"message within {options.max_skew_ms:g} ms ({_reasons_text(sync)})", bag_paths[0])
-        sizes = {"visual": (calib.visual.width, calib.visual.height),
-                 "thermal": (calib.thermal.width, calib.thermal.height)}
         with atomic_dir(out, overwrite=overwrite) as tmp:
             for sub in ("visual", "thermal", "lidar"):
                 (tmp / sub).mkdir()
