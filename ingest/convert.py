@@ -256,6 +256,7 @@ def _summary(bag_paths: list[Path], out: Path, sc: Scan, sync: SyncResult, rows:
         "skew_ms": _skew(rows, stamps),
         "zero_stamps": {role: ts.zero_stamps for role, ts in sc.topics.items() if ts.zero_stamps},
         "points_dropped": int(dropped), "calibration": calib_record["source"],
+        "warnings": [w for ts in sc.topics.values() for w in ts.warnings],
         "first_stamp": float(stamp_text(stamps["visual"][rows[0, 0]])),
         "last_stamp": float(stamp_text(stamps["visual"][rows[-1, 0]])),
     }

@@ -24,6 +24,7 @@ from artuga.ingest.options import IngestOptions
 from artuga.ingest.tf_static import TF_TYPES, TransformTree
 
 TF_STATIC = "/tf_static"
+IMPLAUSIBLE_K = 173.15  # a scene's median below -100 degC: the thermal units are probably not what was assumed
 Progress = Callable[[Iterable[Any], int], Iterable[Any]]
 
 
@@ -41,6 +42,7 @@ class TopicScan:
     first: dict[str, Any] = field(default_factory=dict)  # describe() of the first message
     first_shape: tuple[int, ...] = ()
     zero_stamps: int = 0
+    warnings: list[str] = field(default_factory=list)
 
     def stamp_array(self) -> np.ndarray:
         return np.frombuffer(self.stamps, dtype=np.int64) if len(self.stamps) else np.zeros(0, np.int64)
@@ -139,3 +141,11 @@ def _check_first(reader: Any, conn: Any, raw: Any, ts: TopicScan, options: Inges
     ts.first_shape = tuple(out.xyz.shape if ts.role == "lidar" else out.shape)
     if ts.role == "lidar":
         ts.first["intensity_field"] = out.intensity_field
+    elif ts.role == "thermal" and out.dtype == np.uint16:
+        median_k = float(np.median(out)) / 100.0
+        if median_k < IMPLAUSIBLE_K:
+            is_float = getattr(msg, "encoding", "") in ("32FC1", "64FC1")
+            read_as = f"{options.thermal_units} (--thermal-units)" if is_float else "centi-kelvin"
+            ts.warnings.append(f"{conn.topic}: the first thermal image's median is {median_k:.1f} K read as "
+                               f"{read_as}; Celsius needs --thermal-units celsius, raw counts a radiometric "
+                               "conversion (docs/ingest.md#thermal-units)")

@@ -69,3 +69,17 @@ def test_encodings_and_layouts_round_trip(cli, synth_capture, tmp_path, case):
     assert summary["points_dropped"] == sum(-(-n // rows) * rows - n for n in sizes)
     if rows > 1:
         assert summary["points_dropped"] > 0
+
+
+def test_celsius_read_as_kelvin_is_flagged(cli, synth_capture, tmp_path):
+    """Float thermal in degrees Celsius without --thermal-units celsius: written as told, with a warning."""
+    bag = tmp_path / "celsius.bag"
+    write_capture_bag(synth_capture, bag, BagSpec(storage="ros1", thermal_encoding="32FC1C", frames=[0]))
+    code, stdout, stderr = cli("ingest", "--bag", bag, *TOPICS, "--out", tmp_path / "cap", "--json")
+    assert code == 0, stderr
+    summary = json.loads(stdout)
+    assert len(summary["warnings"]) == 1 and "--thermal-units celsius" in summary["warnings"][0]
+    assert THERMAL_TOPIC in summary["warnings"][0] and "read as kelvin" in summary["warnings"][0]
+    code, stdout, _ = cli("ingest", "--bag", bag, *TOPICS, "--out", tmp_path / "cap", "--overwrite",
+                          "--thermal-units", "celsius", "--json")
+    assert code == 0 and json.loads(stdout)["warnings"] == []

@@ -75,6 +75,8 @@ def ingest(
                             calibration=calibration, max_skew_ms=max_skew_ms, start=start, end=end, every=every,
                             thermal_units=thermal_units, intensity_field=intensity_field)
     summary = run_ingest(bag, out, options, overwrite=overwrite, progress=progress)
+    for line in summary["warnings"]:
+        warn(line)
     if summary["left_out"] and not as_json:
         reasons = ", ".join(f"{k} {v}" for k, v in summary["left_out_reasons"].items())
         warn(f"{summary['left_out']} visual messages left out ({reasons}): see {out / 'left_out.csv'}")
