@@ -25,6 +25,7 @@ import yaml
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation
 
@@ -75,6 +76,7 @@ class BagSpec:
     seed: int = 0
     frames: Iterable[int] | None = None  # capture frames to write (default all)
     repeat: int = 1  # write the capture's frames this many times over (benchmark)
+    compression: str | None = None  # ros1: 'lz4' or 'bz2' chunks; ros2: 'message' or 'file' (zstd)
 
 
 @dataclass
@@ -207,14 +209,18 @@ def tf_msg(store, transforms: list[tuple[str, str, np.ndarray]], stamp_ns: int):
 class BagWriter:
     """One writer for the three storages: ``add(topic, type)`` then ``write(topic, log_ns, message)``."""
 
-    def __init__(self, path: Path, storage: str) -> None:
+    def __init__(self, path: Path, storage: str, compression: str | None = None) -> None:
         self.storage = storage
         self.store = typestore_for(storage)
         if storage == "ros1":
             self.writer = Writer1(path)
+            if compression:
+                self.writer.set_compression(getattr(Writer1.CompressionFormat, compression.upper()))
         else:
             plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
             self.writer = Writer2(path, version=9, storage_plugin=plugin)
+            if compression:
+                self.writer.set_compression(getattr(CompressionMode, compression.upper()), CompressionFormat.ZSTD)
         self.connections: dict[str, Any] = {}
 
     def __enter__(self) -> BagWriter:
@@ -324,7 +330,7 @@ def write_capture_bag(capture: Path, bag: Path, spec: BagSpec,
                                 spec.cloud_bigendian, spec.cloud_rows)
 
     first = min(e[0] for e in events)
-    with BagWriter(bag, spec.storage) as bw:
+    with BagWriter(bag, spec.storage, spec.compression) as bw:
         for modality, topic in topics.items():
             probe = next(e for e in events if e[1] == modality)
             bw.add(topic, sensor_message(bw, modality, probe[2], probe[3])[0])

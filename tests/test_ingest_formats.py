@@ -26,6 +26,10 @@ CASES = {
         BagSpec(storage="mcap", visual_encoding="mono8", thermal_encoding="32FC1C", frames=[0, 5]),
         ["--thermal-units", "celsius", "--intensity-field", "reflectivity"]),
     "jpeg_16UC1_ouster": (BagSpec(storage="ros1", visual_encoding="jpeg", thermal_encoding="16UC1", frames=[2]), []),
+    "ros1-lz4-chunks": (BagSpec(storage="ros1", compression="lz4", frames=[1, 4]), []),
+    "ros1-bz2-chunks": (BagSpec(storage="ros1", compression="bz2", frames=[0]), []),
+    "mcap-zstd-messages": (BagSpec(storage="mcap", compression="message", frames=[1, 4]), []),
+    "sqlite3-zstd-file": (BagSpec(storage="sqlite3", compression="file", frames=[2, 3]), []),
 }
 
 
