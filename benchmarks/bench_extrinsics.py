@@ -43,8 +43,9 @@ def _subset(src: Path, dst: Path, frames: list[str]) -> None:
 
 def run_seed(artuga: str, seed: int, views: int, workers: int, subset_spec: str) -> dict:
     """Simulate one calibration capture, solve it with the CLI (and subsets in-process)."""
-    from artuga.fusion.calibration import load_calibration
-    from artuga.fusion.extrinsics import calibrate_extrinsics, transform_error
+    from artuga.fusion.extrinsics import calibrate_extrinsics
+    from artuga.geometry.calibration import load_calibration
+    from artuga.geometry.se3 import transform_error
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_extrinsics_"))
     try:

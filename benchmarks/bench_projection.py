@@ -26,7 +26,8 @@ from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-from artuga.fusion import projection as pj  # noqa: E402
+from artuga.fusion.lidar_render import render  # noqa: E402
+from artuga.geometry.projection import project_cloud  # noqa: E402
 
 cv2.setNumThreads(1)
 
@@ -77,18 +78,18 @@ def main() -> None:
         "machine": platform.processor() or platform.machine(),
         "note": "shared machine under load from other agents; rerun for clean figures",
     }
-    proj = pj.project_cloud(xyz, T, K, dist5, W, H)
+    proj = project_cloud(xyz, T, K, dist5, W, H)
     results["in_image"] = len(proj)
 
     for name, dist in (("k5", dist5), ("k14", dist14)):
-        full = timeit(lambda d=dist: pj.render(pj.project_cloud(xyz, T, K, d, W, H), "intensity", inten),
+        full = timeit(lambda d=dist: render(project_cloud(xyz, T, K, d, W, H), "intensity", inten),
                       args.runs)
-        only = timeit(lambda d=dist: pj.project_cloud(xyz, T, K, d, W, H), args.runs)
+        only = timeit(lambda d=dist: project_cloud(xyz, T, K, d, W, H), args.runs)
         cvp = timeit(lambda d=dist: cv2.projectPoints(xyz, rvec, tvec, K, d), args.runs)
         results[name] = {"artuga_total_ms": full, "artuga_projection_ms": only, "cv2_projectPoints_ms": cvp}
-    p = pj.project_cloud(xyz, T, K, dist5, W, H)
-    results["zbuffer_render_ms"] = timeit(lambda: pj.render(p, "intensity", inten), args.runs)
-    results["densify2_ms"] = timeit(lambda: pj.render(p, "intensity", inten, densify=2), max(20, args.runs // 10))
+    p = project_cloud(xyz, T, K, dist5, W, H)
+    results["zbuffer_render_ms"] = timeit(lambda: render(p, "intensity", inten), args.runs)
+    results["densify2_ms"] = timeit(lambda: render(p, "intensity", inten, densify=2), max(20, args.runs // 10))
 
     print(f"{args.points} points -> {W}x{H}, one thread, median of {args.runs} runs "
           f"({results['in_image']} land in the image)")

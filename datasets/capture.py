@@ -1,25 +1,40 @@
 """The raw capture folder (docs/formats.md#capture): where each modality of each frame lives.
 
     capture/
-      calibration.yaml
+      calibration.yaml      the rig (artuga.geometry.calibration reads and writes it)
       frames.csv            frame,timestamp,altitude_m[,x_m,y_m,yaw_deg]
       visual/<frame>.png    8-bit gray or BGR
       thermal/<frame>.png   16-bit, centi-kelvin
-      lidar/<frame>.pcd     x y z intensity (float32), LiDAR frame
-      ground_truth.csv      frame,xmin,ymin,xmax,ymax,objectness (synth only)
+      lidar/<frame>.pcd     x y z intensity (float32), LiDAR frame (.ply, KITTI .bin too)
+      ground_truth.csv      frame,xmin,ymin,xmax,ymax,objectness (optional: without it the
+                            capture is unlabelled)
+
+The one owner of this layout: :class:`CaptureLayout` (paths), :func:`list_frames` (the
+frame listing every reader uses: frames.csv in order, else visual/*.png sorted),
+:func:`read_ground_truth` and :func:`write_table` (the CSV tables, as ``artuga synth``
+and ``artuga ingest`` write them).
 """
 
 from __future__ import annotations
 
+import csv
+import io
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+from artuga.core.errors import DataError
+from artuga.core.io import write_text_atomic
+from artuga.datasets.clouds import CLOUD_SUFFIXES
 
 CALIBRATION = "calibration.yaml"
 FRAMES = "frames.csv"
 GROUND_TRUTH = "ground_truth.csv"
+CAPTURE_INFO = "capture.yaml"
 FRAMES_COLUMNS = ["frame", "timestamp", "altitude_m", "x_m", "y_m", "yaw_deg"]
 GT_COLUMNS = ["frame", "xmin", "ymin", "xmax", "ymax", "objectness"]
-LIDAR_SUFFIXES = (".pcd", ".ply", ".bin")
 
 
 @dataclass(frozen=True)
@@ -40,21 +55,115 @@ class CaptureLayout:
     def ground_truth(self) -> Path:
         return self.root / GROUND_TRUTH
 
+    @property
+    def info(self) -> Path:
+        """capture.yaml: who wrote the capture (generator and seed, or bags and topics)."""
+        return self.root / CAPTURE_INFO
+
     def visual(self, frame: str) -> Path:
         return self.root / "visual" / f"{frame}.png"
 
     def thermal(self, frame: str) -> Path:
         return self.root / "thermal" / f"{frame}.png"
 
+    def lidar_path(self, frame: str, suffix: str = ".pcd") -> Path:
+        """Where the frame's cloud in this format lives (a writer's target)."""
+        return self.root / "lidar" / f"{frame}{suffix}"
+
     def lidar(self, frame: str) -> Path:
         """The frame's cloud: the first of .pcd, .ply, .bin that exists (else the .pcd path)."""
-        for suffix in LIDAR_SUFFIXES:
-            candidate = self.root / "lidar" / f"{frame}{suffix}"
+        for suffix in CLOUD_SUFFIXES:
+            candidate = self.lidar_path(frame, suffix)
             if candidate.exists():
                 return candidate
-        return self.root / "lidar" / f"{frame}.pcd"
+        return self.lidar_path(frame)
 
 
 def frame_name(index: int) -> str:
     """Zero-padded frame stem shared by the three modalities, e.g. ``000123``."""
     return f"{index:06d}"
+
+
+def _read_csv(path: Path):
+    import pandas as pd
+
+    try:
+        return pd.read_csv(path, dtype={"frame": str})
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path) from exc
+
+
+def list_frames(root: str | Path) -> tuple[list[str], dict[str, float]]:
+    """Frame stems (frames.csv order, else visual/*.png sorted) and their altitude_m where known.
+
+    Raises DataError naming frames.csv (and the CSV line) for a missing ``frame`` column, an
+    empty, repeated or path-like frame, or naming the folder when it is not a capture.
+    """
+    import pandas as pd
+
+    root = Path(root)
+    layout = CaptureLayout(root)
+    if layout.frames.is_file():
+        df = _read_csv(layout.frames)
+        if "frame" not in df.columns:
+            raise DataError("missing column frame", layout.frames)
+        if df["frame"].isna().any():
+            i = int(np.flatnonzero(df["frame"].isna().to_numpy())[0])
+            raise DataError(f"row {i + 2}: frame is empty", layout.frames)
+        if df["frame"].duplicated().any():
+            i = int(np.flatnonzero(df["frame"].duplicated().to_numpy())[0])
+            raise DataError(f"row {i + 2}: frame {df['frame'].iloc[i]!r} is listed twice", layout.frames)
+        for i, name in enumerate(df["frame"]):
+            if "/" in name or "\\" in name or name in (".", ".."):
+                raise DataError(f"row {i + 2}: frame {name!r} is not a file stem", layout.frames)
+        alt: dict[str, float] = {}
+        if "altitude_m" in df.columns:
+            values = pd.to_numeric(df["altitude_m"], errors="coerce")
+            alt = {f: float(a) for f, a in zip(df["frame"], values, strict=True) if np.isfinite(a)}
+        return list(df["frame"]), alt
+    visual = root / "visual"
+    if not visual.is_dir():
+        raise DataError("neither frames.csv nor visual/ found (not a capture folder, docs/formats.md#capture)", root)
+    return sorted(p.stem for p in visual.glob("*.png")), {}
+
+
+def read_ground_truth(root: str | Path) -> dict[str, tuple[np.ndarray, int]] | None:
+    """frame -> (box (4,) float64 xyxy visual pixels, objectness) from ground_truth.csv; None without
+    the file (an unlabelled capture). Raises DataError naming the file and row on a bad row."""
+    path = CaptureLayout(Path(root)).ground_truth
+    if not path.is_file():
+        return None
+    df = _read_csv(path)
+    missing = [c for c in GT_COLUMNS if c not in df.columns]
+    if missing:
+        raise DataError(f"missing columns {missing}", path)
+    out: dict[str, tuple[np.ndarray, int]] = {}
+    for i, row in enumerate(df.itertuples(index=False)):
+        try:
+            obj = int(float(row.objectness))
+            box = np.array([row.xmin, row.ymin, row.xmax, row.ymax], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"row {i + 2}: objectness/box is not a number", path) from exc
+        if obj not in (0, 1):
+            raise DataError(f"row {i + 2}: objectness must be 0 or 1", path)
+        if obj == 1 and (not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]):
+            raise DataError(f"row {i + 2}: a positive needs a finite box with xmin <= xmax, ymin <= ymax", path)
+        out[str(row.frame)] = (box, obj)
+    return out
+
+
+def table_text(columns: list[str], rows: Iterable[list[Any]]) -> str:
+    """CSV text of a capture table (frames.csv, ground_truth.csv, ...): a header, then one line per row.
+
+    Values are written as ``str`` gives them (round them first); "" is an empty cell.
+    """
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_table(path: str | Path, columns: list[str], rows: Iterable[list[Any]]) -> None:
+    """Write a capture table atomically (see :func:`table_text`)."""
+    write_text_atomic(path, table_text(columns, rows))

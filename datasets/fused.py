@@ -145,10 +145,11 @@ def read_labels(path: str | Path, root: str | Path | None = None) -> pd.DataFram
 
 
 def write_labels(path: str | Path, df: pd.DataFrame) -> None:
-    """Write labels.csv atomically; negatives get empty box cells."""
+    """Write labels.csv atomically; negatives get empty box cells, unlabelled images (objectness NaN)
+    an empty objectness cell too (docs/formats.md#labels)."""
     cols = LABEL_COLUMNS + [c for c in OPTIONAL_COLUMNS if c in df.columns]
     out = df[cols].copy()
-    out["objectness"] = out["objectness"].astype(int)
+    out["objectness"] = out["objectness"].astype("Int64")
     with atomic_path(path) as tmp:
         out.to_csv(tmp, index=False, float_format="%.4f")
 

@@ -35,13 +35,8 @@ import numpy as np
 import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
-from artuga.fusion.calibration import (
-    ROTATION_TOL,
-    Calibration,
-    CameraModel,
-    calibration_from_dict,
-    camera_from_dict,
-)
+from artuga.geometry.calibration import ROTATION_TOL, Calibration, calibration_from_dict, camera_from_dict
+from artuga.geometry.camera import CameraModel
 
 
 def _read_text(path: Path) -> str:

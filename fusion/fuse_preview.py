@@ -3,7 +3,7 @@
 Columns: visual, thermal, LiDAR (each channel as grey) and the stack shown as
 the paper does (visual in red, thermal in green, LiDAR in blue), each with the
 labelled box (green) when the frame is a positive. Up to ``rows`` frames:
-positives first, then one negative when there is one.
+positives first, then one negative (or unlabelled image) when there is one.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def write_preview(dataset: str | Path, out: str | Path, rows: int = 4, scale: in
     if labels.empty:
         raise DataError("no fused images to preview", root / "labels.csv")
     pos = labels[labels["objectness"] == 1].head(max(1, rows - 1))
-    neg = labels[labels["objectness"] == 0].head(rows - len(pos))
+    neg = labels[labels["objectness"] != 1].head(rows - len(pos))  # negatives and unlabelled images
     pick = list(pos.itertuples(index=False)) + list(neg.itertuples(index=False))
     tiles_rows = []
     header = None

@@ -35,7 +35,9 @@ import numpy as np
 import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
-from artuga.fusion.calibration import CameraModel, camera_from_dict
+from artuga.geometry.calibration import camera_from_dict
+from artuga.geometry.camera import CameraModel, project_points
+from artuga.geometry.se3 import apply, from_rvec
 
 SUBPIX_WINDOW = (11, 11)
 SUBPIX_CRITERIA = (3, 30, 1e-4)  # cv2.TERM_CRITERIA_EPS | MAX_ITER, 30 iterations, 1e-4 px
@@ -154,8 +156,8 @@ def calibrate_intrinsics(images: list[Path], cols: int, rows: int, square: float
     rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(object_points, image_points, size, K0, None, flags=flags)
     views = []
     for name, obj, img, rv, tv in zip(names, object_points, image_points, rvecs, tvecs, strict=True):
-        proj, _ = cv2.projectPoints(obj, rv, tv, K, dist)
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1))))
+        proj = project_points(apply(from_rvec(rv, tv), obj), K, dist)
+        err = float(np.sqrt(np.mean(np.sum((proj - img.reshape(-1, 2)) ** 2, axis=1))))
         views.append({"image": name, "error_px": round(err, 5), "corners": int(len(obj))})
     dist = np.asarray(dist, dtype=float).ravel()
     if model != "rational":

@@ -114,8 +114,8 @@ def predict_capture(
     import tempfile
 
     from artuga.datasets.capture import CaptureLayout
-    from artuga.fusion.calibration import load_calibration
     from artuga.fusion.fuse import FuseConfig, fuse_capture, make_fit
+    from artuga.geometry.calibration import load_calibration
 
     capture, out = Path(capture), Path(out)
     layout = CaptureLayout(capture)

@@ -17,7 +17,8 @@ from artuga.fusion.calib_import import (
     parse_kitti_calib,
     read_transform,
 )
-from artuga.fusion.calibration import Calibration, CameraModel, calibration_from_dict, load_calibration
+from artuga.geometry.calibration import Calibration, calibration_from_dict, load_calibration
+from artuga.geometry.camera import CameraModel
 
 
 def rig_dict() -> dict:

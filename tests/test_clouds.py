@@ -7,14 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from artuga.core.errors import DataError
-from artuga.fusion.clouds import (
-    parse_pcd_header,
-    pcd_bytes,
-    read_cloud,
-    read_cloud_open3d,
-    write_kitti_bin,
-    write_pcd,
-)
+from artuga.datasets.clouds import read_cloud, read_cloud_open3d, write_kitti_bin
+from artuga.datasets.pcd import parse_pcd_header, pcd_bytes, write_pcd
 
 HEADER = ("VERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH {n}\n"
           "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {data}\n")

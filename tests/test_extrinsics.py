@@ -12,15 +12,10 @@ import numpy as np
 import pytest
 from artuga.datasets.synth.generate import SynthConfig, generate_capture
 from artuga.datasets.synth.rig import R_CAMERA_FROM_LIDAR_MOUNT
-from artuga.fusion.calibration import load_calibration
-from artuga.fusion.extrinsics import (
-    aruco_object_points,
-    heater_object_points,
-    kabsch,
-    order_heaters,
-    rigid,
-    transform_error,
-)
+from artuga.fusion.marker_thermal import order_heaters
+from artuga.geometry.calibration import load_calibration
+from artuga.geometry.marker import aruco_object_points, heater_object_points
+from artuga.geometry.se3 import kabsch, rigid, rotation_xyz, transform_error
 
 MAX_ROT_DEG = 0.5
 MAX_TRANS_M = 0.02
@@ -150,9 +145,8 @@ def test_kabsch_recovers_a_transform():
 
 def test_poor_starting_extrinsics_still_converge(capture, tmp_path):
     """A start 4-5 degrees and 15-17 cm off the nominal mounting (so further from the truth) is enough."""
-    from artuga.datasets.synth.rig import rotation_xyz
-    from artuga.fusion.calibration import Calibration
     from artuga.fusion.extrinsics import calibrate_extrinsics
+    from artuga.geometry.calibration import Calibration
 
     cap = tmp_path / "cap"
     shutil.copytree(capture, cap)

@@ -10,9 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from artuga.fusion import projection as pj
-from artuga.fusion.clouds import write_pcd
-from artuga.fusion.fuse import Fit, fit_plane, make_fit
+from artuga.datasets.pcd import write_pcd
+from artuga.fusion.fit import Fit, make_fit
+from artuga.fusion.register import fit_plane
+from artuga.geometry.camera import project_points
+from artuga.geometry.se3 import apply
 
 W, H = 200, 150
 K_VIS = np.array([[150.0, 0, 99.5], [0, 150.0, 74.5], [0, 0, 1]])
@@ -59,7 +61,7 @@ def _cloud() -> tuple[np.ndarray, np.ndarray]:
     g = np.c_[gx.ravel(), gy.ravel(), np.full(gx.size, GROUND_Z)]
     inten = np.where((np.abs(g[:, 0]) < 0.5) & (np.abs(g[:, 1]) < 0.3), 250.0, 20.0)
     T_lv = np.linalg.inv(T_vl)
-    return pj.transform_points(T_lv, g), inten
+    return apply(T_lv, g), inten
 
 
 def make_capture(root: Path, frames: int = 3) -> Path:
@@ -111,8 +113,8 @@ def test_fit_geometry() -> None:
     # the output camera agrees with projecting then mapping pixel centres through the fit
     K2 = f.camera(K_VIS)
     p = np.array([[0.3, -0.2, 4.0]])
-    uv = pj.project_camera_points(p, K_VIS)
-    uv2 = pj.project_camera_points(p, K2)
+    uv = project_points(p, K_VIS)
+    uv2 = project_points(p, K2)
     np.testing.assert_allclose(uv2[0], [(uv[0, 0] + 0.5) * f.sx + f.ox - 0.5, (uv[0, 1] + 0.5) * f.sy + f.oy - 0.5])
     assert isinstance(f, Fit)
 
@@ -120,7 +122,7 @@ def test_fit_geometry() -> None:
 def test_fit_plane_recovers_ground() -> None:
     xyz, _ = _cloud()
     _, T_vl = _rig()
-    cam = pj.transform_points(T_vl, xyz)
+    cam = apply(T_vl, xyz)
     rng = np.random.default_rng(1)
     clutter = rng.uniform([-4, -3, 1], [4, 3, 4.5], (3000, 3))  # boxes above the ground
     n, d = fit_plane(np.vstack([cam, clutter]), seed=3)
@@ -288,7 +290,7 @@ def test_real_synth_capture(cli, tmp_path: Path) -> None:
     code, _, err = cli("synth", "--out", cap, "--frames", "2", "--seed", "3", "--resolution", "320x240")
     assert code == 0, err
     # the simulator's binary PCD reads the same with our decoder and with open3d's tensor API
-    from artuga.fusion.clouds import read_cloud, read_cloud_open3d
+    from artuga.datasets.clouds import read_cloud, read_cloud_open3d
 
     ours, ref = read_cloud(cap / "lidar/000000.pcd"), read_cloud_open3d(cap / "lidar/000000.pcd")
     assert len(ours) > 1000
@@ -304,7 +306,7 @@ def test_real_synth_capture(cli, tmp_path: Path) -> None:
 
 
 def test_other_inputs_grey_visual_8bit_thermal_bin_cloud_no_frames_csv(cli, capture: Path, tmp_path: Path) -> None:
-    from artuga.fusion.clouds import read_cloud, write_kitti_bin
+    from artuga.datasets.clouds import read_cloud, write_kitti_bin
 
     for p in sorted((capture / "visual").glob("*.png")):
         cv2.imwrite(str(p), cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2GRAY))
@@ -322,7 +324,7 @@ def test_other_inputs_grey_visual_8bit_thermal_bin_cloud_no_frames_csv(cli, capt
     assert code == 0, err
     assert "ground_truth.csv not found" in err
     labels = pd.read_csv(out / "labels.csv")
-    assert len(labels) == 3 and (labels["objectness"] == 0).all()
+    assert len(labels) == 3 and labels["objectness"].isna().all()  # unlabelled (test_unlabelled_capture)
     img = _read(out / "images/000000.png")
     hot = round((315 - 273.15) / 60 * 255)
     assert np.abs(img[25 + 68: 25 + 81, 87:112, 1].astype(int) - hot).max() <= 2
@@ -341,3 +343,31 @@ def test_output_folder_guards(cli, capture: Path, tmp_path: Path) -> None:
     assert code == 1 and "inside" in err and not (capture / "ds").exists()
     code, _, err = cli("fuse", "--capture", capture, "--out", capture, "--overwrite")
     assert code == 1 and (capture / "calibration.yaml").exists()
+
+
+def test_unlabelled_capture(cli, capture: Path, tmp_path: Path) -> None:
+    """No ground_truth.csv (e.g. an ingested bag): images fused, labels unlabelled, dataset.yaml says so."""
+    (capture / "ground_truth.csv").unlink()
+    out = tmp_path / "ds"
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--json")
+    assert code == 0, err
+    assert "unlabelled" in err and "ground_truth.csv" in err
+    report = json.loads(stdout)
+    assert report["fused"] == 3 and report["counts"] == {"images": 3, "positives": 0, "negatives": 0,
+                                                         "skipped": 0, "unlabelled": 3}
+    lines = (out / "labels.csv").read_text().splitlines()
+    assert lines[0] == "image,xmin,ymin,xmax,ymax,objectness"
+    assert lines[1:] == [f"images/{f:06d}.png,,,,," for f in range(3)]  # empty objectness and box cells
+    info = yaml.safe_load((out / "dataset.yaml").read_text())
+    assert info["labelled"] is False and info["counts"]["unlabelled"] == 3 and info["fuse"]["labels"] == "none"
+    assert len(list((out / "images").glob("*.png"))) == 3
+    # a rerun resumes and keeps the rows unlabelled; a labelled capture records no 'labelled' key
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--json")
+    assert code == 0 and json.loads(stdout)["resumed"] == 3
+    assert (out / "labels.csv").read_text().splitlines()[1:] == lines[1:]
+    (capture / "ground_truth.csv").write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,,,,,0\n")
+    code, _, err = cli("fuse", "--capture", capture, "--out", tmp_path / "ds2")
+    assert code == 0, err
+    info = yaml.safe_load((tmp_path / "ds2" / "dataset.yaml").read_text())
+    assert "labelled" not in info and "unlabelled" not in info["counts"]
+    assert (tmp_path / "ds2" / "labels.csv").read_text().splitlines()[1] == "images/000000.png,,,,,0"

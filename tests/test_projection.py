@@ -9,10 +9,14 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from artuga.fusion import projection as pj
+from artuga.datasets.clouds import read_cloud
+from artuga.datasets.pcd import write_pcd
+from artuga.fusion import lidar_render
 from artuga.fusion.calib_import import calibration_from_kitti
-from artuga.fusion.calibration import load_calibration
-from artuga.fusion.clouds import read_cloud, write_pcd
+from artuga.geometry import camera as gcam
+from artuga.geometry import projection as gproj
+from artuga.geometry.calibration import load_calibration
+from artuga.geometry.se3 import apply
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -29,7 +33,7 @@ def test_kitti_matches_devkit_reference(test_data: Path, frame: str) -> None:
     cloud = read_cloud(kitti / f"velodyne/{frame}.bin")
     # project with a one-pixel margin, then apply the reference's own field-of-view rule
     # (0 <= u < W, 0 <= v < H, x_velo > 2 m; ours keeps -0.5 <= u < W - 0.5, pixel centres at integers)
-    proj = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, calib.visual.dist, w + 1, h + 1)
+    proj = gproj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, calib.visual.dist, w + 1, h + 1)
     ref = np.loadtxt(kitti / f"reference_projection_{frame}_kuixu.csv", delimiter=",", comments="#")
     u, v = proj.uv[:, 0], proj.uv[:, 1]
     sel = (cloud.xyz[proj.index, 0] > 2.0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
@@ -39,7 +43,7 @@ def test_kitti_matches_devkit_reference(test_data: Path, frame: str) -> None:
     t_z = float(np.loadtxt(kitti / f"calib/{frame}.txt", max_rows=3, usecols=range(1, 13), dtype=str)[2][11])
     np.testing.assert_allclose(proj.depth[sel], ref[:, 3] + t_z, atol=1e-5)
     # the image itself keeps exactly the points whose pixel centre rule puts them inside
-    inside = pj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, None, w, h)
+    inside = gproj.project_cloud(cloud.xyz, calib.T_visual_lidar, calib.visual.K, None, w, h)
     keep = (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
     np.testing.assert_array_equal(inside.index, proj.index[keep])
 
@@ -64,19 +68,19 @@ def test_random_rigs_match_cv2_project_points(ncoef: int) -> None:
         T = np.eye(4)
         T[:3, :3] = _rotation(rvec)
         T[:3, 3] = tvec
-        cam = pj.transform_points(T, xyz)
-        front = cam[:, 2] > pj.MIN_DEPTH
-        ours = pj.project_camera_points(cam[front], K, dist)
+        cam = apply(T, xyz)
+        front = cam[:, 2] > gproj.MIN_DEPTH
+        ours = gcam.project_points(cam[front], K, dist)
         ref, _ = cv2.projectPoints(xyz[front], rvec, tvec, K, dist)
         np.testing.assert_allclose(ours, ref.reshape(-1, 2), atol=1e-6, rtol=1e-9)
         # and through project_cloud (culling + bounds) for the ones inside a 1000x800 image
-        proj = pj.project_cloud(xyz, T, K, dist, 1000, 800)
+        proj = gproj.project_cloud(xyz, T, K, dist, 1000, 800)
         ref_all, _ = cv2.projectPoints(xyz, rvec, tvec, K, dist)
         ref_all = ref_all.reshape(-1, 2)
         inside = front & (ref_all[:, 0] >= -0.5) & (ref_all[:, 0] < 999.5) & (ref_all[:, 1] >= -0.5) \
             & (ref_all[:, 1] < 799.5)
         # where the polynomial folds back, cv2 draws far off-axis points mirrored into the image; we cull them
-        r_max = pj.max_valid_radius(dist)
+        r_max = gcam.max_valid_radius(dist)
         with np.errstate(divide="ignore", invalid="ignore"):
             radius = np.hypot(cam[:, 0], cam[:, 1]) / cam[:, 2]
         inside &= radius < r_max
@@ -90,7 +94,7 @@ def test_hypothesis_single_points_match_cv2(coefs: list[float], x: float, y: flo
     dist = np.array(coefs) * np.array([1, 0.1, 0.01, 0.01, 0.01, 1, 0.1, 0.01, 0.01, 0.01, 0.01, 0.01, 0.1, 0.1])
     K = np.array([[800.0, 0, 400], [0, 780, 300], [0, 0, 1]])
     p = np.array([[x, y, z]])
-    ours = pj.project_camera_points(p, K, dist)
+    ours = gcam.project_points(p, K, dist)
     ref, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), K, dist)
     np.testing.assert_allclose(ours, ref.reshape(-1, 2), rtol=1e-9, atol=1e-6)
 
@@ -98,14 +102,14 @@ def test_hypothesis_single_points_match_cv2(coefs: list[float], x: float, y: flo
 def test_fold_back_points_are_culled() -> None:
     K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
     dist = np.array([-0.5, 0.0, 0, 0, 0])  # r * (1 - 0.5 r^2) folds back at r = 0.816
-    r_max = pj.max_valid_radius(dist)
+    r_max = gcam.max_valid_radius(dist)
     assert r_max == pytest.approx(np.sqrt(1 / 1.5), abs=2e-3)
     p = np.array([[1.55, 0.0, 1.0]])  # r = 1.55: cv2 maps it to u = 320 + 500 * (-0.31) = 165, inside
     ref, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), K, dist)
     assert 0 <= ref[0, 0, 0] < 640
-    assert len(pj.project_cloud(p, np.eye(4), K, dist, 640, 480)) == 0
-    assert len(pj.project_cloud(p, np.eye(4), K, dist, 640, 480, fold_cull=False)) == 1
-    assert pj.max_valid_radius(np.array([-0.108, 0.139, -0.0038, -0.0048])) == float("inf")  # PJLab
+    assert len(gproj.project_cloud(p, np.eye(4), K, dist, 640, 480)) == 0
+    assert len(gproj.project_cloud(p, np.eye(4), K, dist, 640, 480, fold_cull=False)) == 1
+    assert gcam.max_valid_radius(np.array([-0.108, 0.139, -0.0038, -0.0048])) == float("inf")  # PJLab
 
 
 def test_points_behind_the_camera_are_never_drawn() -> None:
@@ -114,17 +118,17 @@ def test_points_behind_the_camera_are_never_drawn() -> None:
     behind = rng.uniform(-1, 1, (5000, 3))
     behind[:, 2] = rng.uniform(-20, 0, 5000)  # z <= 0: cv2 would project these onto the image (mirrored)
     behind[:10, 2] = 0.0
-    behind[10:20, 2] = pj.MIN_DEPTH / 2
+    behind[10:20, 2] = gproj.MIN_DEPTH / 2
     ref, _ = cv2.projectPoints(behind[20:], np.zeros(3), np.zeros(3), K, None)
     ref = ref.reshape(-1, 2)
     assert ((ref[:, 0] >= 0) & (ref[:, 0] < 640) & (ref[:, 1] >= 0) & (ref[:, 1] < 480)).sum() > 100
-    proj = pj.project_cloud(behind, np.eye(4), K, np.zeros(5), 640, 480)
+    proj = gproj.project_cloud(behind, np.eye(4), K, np.zeros(5), 640, 480)
     assert len(proj) == 0 and proj.n_front == 0
-    img = pj.render(proj, "depth", densify=3)
+    img = lidar_render.render(proj, "depth", densify=3)
     assert not img.any()
     # mixed with points in front, only the front ones appear
     front = np.array([[0.0, 0.0, 5.0], [0.1, 0.0, 5.0]])
-    proj = pj.project_cloud(np.vstack([behind, front]), np.eye(4), K, None, 640, 480)
+    proj = gproj.project_cloud(np.vstack([behind, front]), np.eye(4), K, None, 640, 480)
     np.testing.assert_array_equal(proj.index, [5000, 5001])
 
 
@@ -133,7 +137,7 @@ def test_zbuffer_keeps_nearest_return_per_pixel() -> None:
     m = 20000
     uv = rng.uniform(-0.5, [39.5, 29.5], (m, 2))  # many collisions in a 40x30 image
     depth = rng.uniform(1, 50, m)
-    pix, win = pj.zbuffer(uv, depth, 40, 30)
+    pix, win = lidar_render.zbuffer(uv, depth, 40, 30)
     assert np.unique(pix).size == pix.size
     flat = np.floor(uv[:, 1] + 0.5).astype(int) * 40 + np.floor(uv[:, 0] + 0.5).astype(int)
     for p, w in zip(pix[:200], win[:200], strict=True):
@@ -141,7 +145,7 @@ def test_zbuffer_keeps_nearest_return_per_pixel() -> None:
         assert depth[w] == depth[same].min()
     assert set(pix.tolist()) == set(flat.tolist())
     # exact ties: one winner per pixel
-    pix, win = pj.zbuffer(np.array([[1.2, 1.4], [1.4, 1.1], [3.0, 0.0]]), np.array([2.0, 2.0, 1.0]), 5, 5)
+    pix, win = lidar_render.zbuffer(np.array([[1.2, 1.4], [1.4, 1.1], [3.0, 0.0]]), np.array([2.0, 2.0, 1.0]), 5, 5)
     assert sorted(pix.tolist()) == [3, 6]
 
 
@@ -149,16 +153,16 @@ def test_render_intensity_nearest_wins_and_encodings() -> None:
     K = np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]])
     xyz = np.array([[0.0, 0, 10], [0.0, 0, 5], [1.0, 0.5, 20]])  # first two share pixel (50, 50)
     inten = np.array([0.9, 0.2, 0.5])
-    proj = pj.project_cloud(xyz, np.eye(4), K, None, 100, 100)
-    img = pj.render(proj, "intensity", inten, bits=8)
+    proj = gproj.project_cloud(xyz, np.eye(4), K, None, 100, 100)
+    img = lidar_render.render(proj, "intensity", inten, bits=8)
     assert img.dtype == np.uint8 and img[50, 50] == round(0.2 * 255)
     assert img[53, 55] == round(0.5 * 255) and np.count_nonzero(img) == 2
-    depth16 = pj.render(proj, "depth", bits=16, max_range=80)
+    depth16 = lidar_render.render(proj, "depth", bits=16, max_range=80)
     assert depth16.dtype == np.uint16 and depth16[50, 50] == round(5 / 80 * 65535)
-    rng16 = pj.render(proj, "range", bits=16, max_range=40)
+    rng16 = lidar_render.render(proj, "range", bits=16, max_range=40)
     assert rng16[53, 55] == round(np.linalg.norm(xyz[2]) / 40 * 65535)
     # zero intensity still marks a return (code 1), zero means "no return"
-    img = pj.render(proj, "intensity", np.zeros(3))
+    img = lidar_render.render(proj, "intensity", np.zeros(3))
     assert img[50, 50] == 1
 
 
@@ -167,21 +171,21 @@ def test_densify_fills_only_empty_pixels_from_nearest() -> None:
     depth = np.full((9, 9), np.inf, np.float32)
     values[4, 4], depth[4, 4] = 200, 2.0   # near
     values[4, 6], depth[4, 6] = 50, 10.0   # far
-    out = pj.densify_nearest(values, depth, 1)
+    out = lidar_render.densify_nearest(values, depth, 1)
     assert out[4, 4] == 200 and out[4, 6] == 50  # existing returns untouched
     assert out[4, 5] == 200  # between them the nearer wins
     assert out[3, 7] == 50 and out[0, 0] == 0  # far point's own neighbourhood; beyond radius stays empty
 
 
 def test_lidar_to_thermal_camera() -> None:
-    from artuga.fusion.calibration import calibration_from_dict
+    from artuga.geometry.calibration import calibration_from_dict
 
     d = {"visual": {"width": 100, "height": 100, "K": [[100, 0, 50], [0, 100, 50], [0, 0, 1]]},
          "thermal": {"width": 100, "height": 100, "K": [[100, 0, 50], [0, 100, 50], [0, 0, 1]]},
          "T_visual_lidar": np.eye(4).tolist(),
          "T_visual_thermal": [[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}
-    cam, T = pj.lidar_to_camera(calibration_from_dict(d), "thermal")
-    np.testing.assert_allclose(pj.transform_points(T, np.array([[0.5, 0, 1]])), [[0, 0, 1]])
+    cam, T = calibration_from_dict(d).lidar_to_camera("thermal")
+    np.testing.assert_allclose(apply(T, np.array([[0.5, 0, 1]])), [[0, 0, 1]])
 
 
 # ----------------------------------------------------------------------------------------------- CLI
@@ -214,7 +218,7 @@ def test_cli_pjlab_projects_and_renders(cli, test_data: Path, tmp_path: Path) ->
     c = load_calibration(calib)
     cloud = read_cloud(d / "0.pcd")
     # (transform first: the file's rotation is 9e-7 off orthonormal, which Rodrigues would "fix")
-    cam = pj.transform_points(c.T_visual_lidar, cloud.xyz[rows[:, 0].astype(int)])
+    cam = apply(c.T_visual_lidar, cloud.xyz[rows[:, 0].astype(int)])
     ref, _ = cv2.projectPoints(cam, np.zeros(3), np.zeros(3), c.visual.K, c.visual.dist)
     np.testing.assert_allclose(rows[:, 1:3], ref.reshape(-1, 2), atol=2e-6)
     assert (rows[:, 3] > 0).all()

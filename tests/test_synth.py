@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS
 from artuga.datasets.synth.generate import SynthConfig, generate_capture
-from artuga.fusion.calibration import load_calibration
+from artuga.geometry.calibration import load_calibration
 
 OUR_IDS = {0, 3}  # the ArTuga marker's outer and inner ArUco ids (DICT_5X5_50), as the README documents
 

@@ -95,7 +95,7 @@ def export_cmd(
 ) -> None:
     """Export calibration.yaml to an OpenCV FileStorage file (camera_matrix, distortion_coefficients, ...)."""
     from artuga.fusion.calib_import import export_opencv
-    from artuga.fusion.calibration import load_calibration
+    from artuga.geometry.calibration import load_calibration
 
     if opencv.suffix.lower() not in (".yml", ".yaml", ".xml", ".json"):
         raise UsageError(f"--opencv must end in .yml, .yaml, .xml or .json (got {opencv.name})")

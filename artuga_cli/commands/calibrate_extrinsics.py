@@ -43,8 +43,9 @@ def extrinsics_cmd(
     """
     import time
 
-    from artuga.fusion.calibration import load_calibration
-    from artuga.fusion.extrinsics import calibrate_extrinsics, transform_error
+    from artuga.fusion.extrinsics import calibrate_extrinsics
+    from artuga.geometry.calibration import load_calibration
+    from artuga.geometry.se3 import transform_error
 
     start = time.perf_counter()
     ref = load_calibration(truth) if truth is not None else None

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, progress, warn
 from artuga.core.errors import UsageError
+from artuga.fusion.options import FIT_MODES, RENDER_MODES, THERMAL_DEPTHS, FuseConfig
 
 EXAMPLES = """
 Examples:
@@ -19,6 +20,10 @@ Examples:
 
   artuga fuse --capture capture --out dataset --fit crop --thermal-range 280-320 --thermal-depth lidar --strict
 """
+
+
+def _range_text(range_k: tuple[float, float] | None) -> str:
+    return "auto" if range_k is None else f"{range_k[0]}-{range_k[1]}"
 
 
 def _parse_range(text: str) -> tuple[float, float] | None:
@@ -37,18 +42,20 @@ def fuse(
     capture: Path = typer.Option(Path("capture"), "--capture", help="Raw capture folder (docs/formats.md#capture)."),
     out: Path = typer.Option(Path("dataset"), "--out",
                              help="Dataset folder to write (docs/formats.md#dataset); a rerun resumes."),
-    size: int = typer.Option(160, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
+    size: int = typer.Option(FuseConfig.size, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
     workers: int = typer.Option(1, "--workers", min=1, max=64, help="Worker processes (output does not depend on it)."),
-    fit: str = typer.Option("letterbox", "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
-    thermal_range: str = typer.Option("273.15-333.15", "--thermal-range",
+    fit: str = typer.Option(FuseConfig.fit, "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
+    thermal_range: str = typer.Option(_range_text(FuseConfig.thermal_range_k), "--thermal-range",
                                       help="Kelvin mapped onto 0-255 (LO-HI), or auto (per frame 1-99 %)."),
-    thermal_depth: str = typer.Option("plane", "--thermal-depth",
+    thermal_depth: str = typer.Option(FuseConfig.thermal_depth, "--thermal-depth",
                                       help="Scene depth for registering thermal: plane (ground plane from the "
                                       "LiDAR) or lidar (per-pixel LiDAR depth, plane elsewhere)."),
-    lidar_render: str = typer.Option("intensity", "--lidar-render", help="LiDAR channel: intensity, range, depth."),
-    lidar_densify: int = typer.Option(1, "--lidar-densify", min=0, max=10,
+    lidar_render: str = typer.Option(FuseConfig.lidar_render, "--lidar-render",
+                                     help="LiDAR channel: intensity, range, depth."),
+    lidar_densify: int = typer.Option(FuseConfig.lidar_densify, "--lidar-densify", min=0, max=10,
                                       help="Nearest-return dilation of the LiDAR channel, in output pixels."),
-    max_range: float = typer.Option(80.0, "--max-range", help="Metres mapped to 255 (range/depth rendering)."),
+    max_range: float = typer.Option(FuseConfig.lidar_max_range, "--max-range",
+                                    help="Metres mapped to 255 (range/depth rendering)."),
     strict: bool = typer.Option(False, "--strict", help="A frame with a missing or unreadable modality is fatal."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an output fused with other options."),
     preview: Path | None = typer.Option(None, "--preview",
@@ -56,12 +63,11 @@ def fuse(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
 ) -> None:
     """Fuse a raw capture into 3-channel images (visual, thermal registered, LiDAR projected) + labels.csv."""
-    from artuga.fusion.fuse import FuseConfig, fuse_capture
-    from artuga.fusion.projection import RENDER_MODES
+    from artuga.fusion.fuse import fuse_capture
 
-    if fit not in ("letterbox", "crop", "stretch"):
+    if fit not in FIT_MODES:
         raise UsageError(f"--fit must be letterbox, crop or stretch (got {fit!r})")
-    if thermal_depth not in ("plane", "lidar"):
+    if thermal_depth not in THERMAL_DEPTHS:
         raise UsageError(f"--thermal-depth must be plane or lidar (got {thermal_depth!r})")
     if lidar_render not in RENDER_MODES:
         raise UsageError(f"--lidar-render must be one of {', '.join(RENDER_MODES)} (got {lidar_render!r})")

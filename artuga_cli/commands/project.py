@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, warn
 from artuga.core.errors import DataError, UsageError
+from artuga.fusion.options import RENDER_MODES, RenderConfig
 
 EXAMPLES = """
 Examples:
@@ -28,14 +29,14 @@ def project(
     out: Path = typer.Option(..., "--out", help="Rendered LiDAR image (PNG)."),
     points: Path | None = typer.Option(None, "--points",
                                        help="Also write point_index,u,v,depth of every point kept (CSV)."),
-    render_mode: str = typer.Option("intensity", "--render", help="Pixel value: intensity, range or depth."),
-    bits: int = typer.Option(8, "--bits", help="8 or 16-bit PNG."),
-    max_range: float = typer.Option(80.0, "--max-range",
+    render_mode: str = typer.Option(RenderConfig.mode, "--render", help="Pixel value: intensity, range or depth."),
+    bits: int = typer.Option(RenderConfig.bits, "--bits", help="8 or 16-bit PNG."),
+    max_range: float = typer.Option(RenderConfig.max_range, "--max-range",
                                     help="Metres mapped to the largest code (range/depth)."),
     intensity_max: float | None = typer.Option(
-        None, "--intensity-max",
+        RenderConfig.intensity_max, "--intensity-max",
         help="Intensity mapped to the largest code (default: 1, 255 or 65535 by data)."),
-    densify: int = typer.Option(0, "--densify", min=0, max=10,
+    densify: int = typer.Option(RenderConfig.densify, "--densify", min=0, max=10,
                                 help="Fill empty pixels from the nearest return within N pixels (0: off)."),
     camera: str = typer.Option("visual", "--camera", help="Camera to project into: visual or thermal."),
     overlay: Path | None = typer.Option(None, "--overlay", help="Also write the points drawn on the image."),
@@ -47,13 +48,14 @@ def project(
     import cv2
     import numpy as np
     from artuga.core.io import atomic_path, write_text_atomic
-    from artuga.fusion import projection as pj
-    from artuga.fusion.calibration import load_calibration
-    from artuga.fusion.clouds import read_cloud
+    from artuga.datasets.clouds import read_cloud
+    from artuga.fusion import lidar_render
+    from artuga.geometry.calibration import load_calibration
+    from artuga.geometry.projection import project_cloud
     from artuga.options import parse_size
 
-    if render_mode not in pj.RENDER_MODES:
-        raise UsageError(f"--render must be one of {', '.join(pj.RENDER_MODES)} (got {render_mode!r})")
+    if render_mode not in RENDER_MODES:
+        raise UsageError(f"--render must be one of {', '.join(RENDER_MODES)} (got {render_mode!r})")
     if bits not in (8, 16):
         raise UsageError("--bits must be 8 or 16")
     if image is not None and image_size is not None:
@@ -68,7 +70,7 @@ def project(
             raise UsageError(f"{target} would overwrite an input file")
     calib = load_calibration(calibration)
     try:
-        cam, T = pj.lidar_to_camera(calib, camera)
+        cam, T = calib.lidar_to_camera(camera)
     except ValueError as exc:
         raise DataError(str(exc), calibration) from exc
     size = parse_size(image_size)
@@ -88,8 +90,8 @@ def project(
         warn(f"{cloud}: dropped {pc.dropped} points with NaN/inf values")
     if len(pc) == 0:
         warn(f"{cloud}: the cloud is empty; writing a blank image")
-    proj = pj.project_cloud(pc.xyz, T, cam.K, cam.dist, size[0], size[1])
-    img = pj.render(proj, render_mode, pc.intensity, bits=bits, max_range=max_range,
+    proj = project_cloud(pc.xyz, T, cam.K, cam.dist, size[0], size[1])
+    img = lidar_render.render(proj, render_mode, pc.intensity, bits=bits, max_range=max_range,
                     intensity_max=intensity_max, densify=densify)
     if len(pc) and len(proj) == 0:
         warn(f"{cloud}: no point lands in the image (check T_visual_lidar); writing a blank image")
@@ -99,10 +101,10 @@ def project(
         if not cv2.imwrite(str(tmp), img):
             raise DataError("cannot write PNG", out)
     if points is not None:
-        write_text_atomic(points, pj.points_csv(proj, pc.index))
+        write_text_atomic(points, lidar_render.points_csv(proj, pc.index))
     if overlay is not None:
         base = picture if picture is not None else np.zeros((size[1], size[0]), np.uint8)
-        drawn = pj.overlay(base, proj, max_range=None, radius=max(1, round(2 / overlay_scale * 0.5 + 0.5)))
+        drawn = lidar_render.overlay(base, proj, max_range=None, radius=max(1, round(2 / overlay_scale * 0.5 + 0.5)))
         if overlay_scale != 1.0:
             drawn = cv2.resize(drawn, None, fx=overlay_scale, fy=overlay_scale, interpolation=cv2.INTER_AREA)
         with atomic_path(overlay) as tmp:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from artuga.core.console import emit_json, info, progress
+from artuga.datasets.synth.options import SynthConfig
 from artuga.options import parse_size
 
 EXAMPLES = """
@@ -24,10 +25,11 @@ Examples:
 def synth(
     out: Path = typer.Option(..., "--out", help="Capture folder to create (docs/formats.md#capture)."),
     frames: int = typer.Option(..., "--frames", min=1, help="Number of frames to simulate."),
-    seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same bytes."),
+    seed: int = typer.Option(SynthConfig.seed, "--seed", help="Random seed: same seed, same bytes."),
     workers: int = typer.Option(1, "--workers", min=1, help="Worker processes (output does not depend on it)."),
-    resolution: str = typer.Option("720x540", "--resolution", help="Visual camera size WxH (1440x1080 too)."),
-    negatives: float = typer.Option(0.15, "--negatives", min=0.0, max=1.0,
+    resolution: str = typer.Option("x".join(map(str, SynthConfig.visual_size)), "--resolution",
+                                   help="Visual camera size WxH (1440x1080 too)."),
+    negatives: float = typer.Option(SynthConfig.negatives, "--negatives", min=0.0, max=1.0,
                                     help="Fraction of frames with no usable marker in view."),
     calibration: bool = typer.Option(
         False, "--calibration", help="Extrinsic-calibration capture: the whole pad in view at many tilted "
@@ -38,7 +40,7 @@ def synth(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Simulate a raw capture: visual/thermal PNGs, LiDAR PCDs, calibration.yaml, ground truth."""
-    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+    from artuga.datasets.synth.generate import generate_capture
 
     size = parse_size(resolution, "--resolution")
     assert size is not None

@@ -16,9 +16,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from artuga.datasets.synth import marker
-from artuga.datasets.synth.rig import R_CAMERA_FROM_LIDAR_MOUNT, Rig, rigid
-from artuga.fusion.calibration import Calibration
+from artuga.datasets.synth.rig import R_CAMERA_FROM_LIDAR_MOUNT, Rig
+from artuga.datasets.synth.scene import (
+    PAD,
+    Lighting,
+    Pose,
+    Scene,
+    footprint_grid,
+    ray_to_ground,
+    sample_clutter,
+    sensor_pose,
+    shadow_map,
+)
+from artuga.datasets.synth.textures import ground_maps
+from artuga.geometry import marker
+from artuga.geometry.calibration import Calibration
+from artuga.geometry.se3 import rigid
 
 TRUTH_FILE = "calibration_truth.yaml"
 ALTITUDE_RANGE = (2.2, 5.0)
@@ -32,19 +45,15 @@ def nominal_calibration(rig: Rig) -> Calibration:
     return Calibration(rig.visual, rig.thermal, rigid(R_CAMERA_FROM_LIDAR_MOUNT, [0.0, 0.0, 0.0]), np.eye(4))
 
 
-def _outline_inside(pose, rig: Rig) -> bool:
+def _outline_inside(pose: Pose, rig: Rig) -> bool:
     """True when the pad-top outline projects inside both cameras with IN_VIEW_MARGIN."""
-    import cv2
-    from artuga.datasets.synth.scene import sensor_pose
-
     pts = marker.marker_outline(per_edge=4)
     for cam, T in ((rig.visual, np.eye(4)), (rig.thermal, rig.T_visual_thermal)):
         R, C = sensor_pose(pose, T)
         pc = (pts - C) @ R
         if (pc[:, 2] <= 0.3).any():
             return False
-        uv, _ = cv2.projectPoints(pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cam.K, cam.dist)
-        uv = uv.reshape(-1, 2)
+        uv = cam.project(pc)
         mx, my = IN_VIEW_MARGIN * cam.width, IN_VIEW_MARGIN * cam.height
         if (uv[:, 0] < mx).any() or (uv[:, 0] > cam.width - mx).any() or (uv[:, 1] < my).any() \
                 or (uv[:, 1] > cam.height - my).any():
@@ -52,17 +61,15 @@ def _outline_inside(pose, rig: Rig) -> bool:
     return True
 
 
-def sample_calibration_pose(rng: np.random.Generator, rig: Rig):
+def sample_calibration_pose(rng: np.random.Generator, rig: Rig) -> Pose:
     """A pose with the whole pad in view of both cameras, tilted by up to TILT_LIMIT_DEG."""
-    from artuga.datasets.synth.scene import Pose, _ray_to_ground
-
     W, H = rig.visual.width, rig.visual.height
     for _ in range(400):
         alt = float(rng.uniform(*ALTITUDE_RANGE))
         yaw = float(rng.uniform(0, 360))
         roll, pitch = (float(v) for v in rng.uniform(-TILT_LIMIT_DEG, TILT_LIMIT_DEG, 2))
         u, v = rng.uniform(0.35, 0.65) * W, rng.uniform(0.35, 0.65) * H
-        hit = _ray_to_ground(Pose(0.0, 0.0, alt, yaw, roll, pitch), rig, u, v, marker.PAD_HEIGHT)
+        hit = ray_to_ground(Pose(0.0, 0.0, alt, yaw, roll, pitch), rig, u, v, marker.PAD_HEIGHT)
         if hit is None:
             continue
         pose = Pose(float(-hit[0]), float(-hit[1]), alt, yaw, roll, pitch)
@@ -71,11 +78,8 @@ def sample_calibration_pose(rng: np.random.Generator, rig: Rig):
     return Pose(0.0, 0.0, 3.5, 0.0, 0.0, 0.0)
 
 
-def sample_calibration_scene(rng: np.random.Generator, rig: Rig):
+def sample_calibration_scene(rng: np.random.Generator, rig: Rig) -> Scene:
     """A calibration frame's scene: daylight, a dry surface, few clutter objects, no tarp."""
-    from artuga.datasets.synth.scene import PAD, Lighting, Scene, footprint_grid, sample_clutter, shadow_map
-    from artuga.datasets.synth.textures import ground_maps
-
     el, az = math.radians(float(rng.uniform(40, 70))), float(rng.uniform(0, 2 * np.pi))
     sun_dir = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     lighting = Lighting("day", sun_dir, 1.0, 0.3, float(2 ** rng.uniform(-0.3, 0.3)), float(rng.uniform(285, 300)))

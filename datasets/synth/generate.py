@@ -8,13 +8,11 @@ beside ``out`` and renamed into place when complete.
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -23,39 +21,21 @@ import cv2
 import numpy as np
 from artuga.core.errors import UsageError
 from artuga.core.io import atomic_dir, write_text_atomic
-from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name
-from artuga.datasets.synth import marker
-from artuga.datasets.synth.pcd import pcd_bytes
+from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name, write_table
+from artuga.datasets.pcd import pcd_bytes
+from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration, sample_calibration_scene
+from artuga.datasets.synth.options import SynthConfig
 from artuga.datasets.synth.raycast import PAD_TOP
 from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
 from artuga.datasets.synth.rig import Rig, default_rig
-from artuga.datasets.synth.scene import project_points, sample_scene
+from artuga.datasets.synth.scene import Scene, project_points, sample_scene
+from artuga.geometry import marker
 
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
                  "visible_fraction", "clutter", "decoys"]
 POSITIVE_MIN_FRACTION = 0.3
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
-
-
-@dataclass(frozen=True)
-class SynthConfig:
-    frames: int
-    seed: int = 0
-    visual_size: tuple[int, int] = (720, 540)
-    negatives: float = 0.15
-    calibration: bool = False  # artuga synth --calibration: every frame a 'calibration' view (negatives unused)
-
-    def plan(self) -> list[str]:
-        """Intent per frame: 'positive', 'out_of_view' or 'covered' (exactly round(negatives * frames)
-        negatives, a quarter of them covered), shuffled by the seed."""
-        if self.calibration:
-            return ["calibration"] * self.frames
-        n_neg = int(round(self.negatives * self.frames))
-        n_cov = n_neg // 4
-        intents = ["covered"] * n_cov + ["out_of_view"] * (n_neg - n_cov) + ["positive"] * (self.frames - n_neg)
-        order = np.random.default_rng([self.seed, 0x5EED]).permutation(self.frames)
-        return [intents[i] for i in order]
 
 
 def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
@@ -77,10 +57,17 @@ def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
     return np.array([x0, y0, x1, y1]), full
 
 
+def frame_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
+    """The scene of a frame of this intent ('calibration': a calibration view, see calibration.py)."""
+    if intent == "calibration":
+        return sample_calibration_scene(rng, rig)
+    return sample_scene(rng, rig, intent)
+
+
 def render_frame(index: int, intent: str, seed: int, rig: Rig) -> dict[str, Any]:
     """Render one frame; returns its rows and the encoded files (PNG/PCD bytes)."""
     rng = np.random.default_rng([seed, index])
-    scene = sample_scene(rng, rig, intent)
+    scene = frame_scene(rng, rig, intent)
     heater_dk = float(rng.uniform(15.0, 45.0))
     visual, hits = render_visual(scene, rig, rng)
     thermal = render_thermal(scene, rig, rng, heater_dk)
@@ -117,7 +104,7 @@ def _write_frame(root: Path, result: dict[str, Any]) -> None:
     layout = CaptureLayout(root)
     name = result["name"]
     for key, path in (("visual", layout.visual(name)), ("thermal", layout.thermal(name)),
-                      ("lidar", root / "lidar" / f"{name}.pcd")):
+                      ("lidar", layout.lidar_path(name, ".pcd"))):
         path.write_bytes(result[key])
 
 
@@ -137,14 +124,6 @@ def _work(task: tuple[int, str]) -> dict[str, Any]:
     result = render_frame(index, intent, _WORKER["seed"], _WORKER["rig"])
     _write_frame(_WORKER["root"], result)
     return {k: result[k] for k in ("frames", "gt", "scene")}
-
-
-def _csv(header: list[str], rows: Iterable[list[Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: Path) -> Iterator[dict[str, Any]]:
@@ -182,30 +161,29 @@ def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, ove
         for sub in ("visual", "thermal", "lidar"):
             (tmp / sub).mkdir()
         if config.calibration:  # nominal extrinsics for the solver, the truth beside them
-            from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration
-
-            nominal_calibration(rig).save(tmp / "calibration.yaml")
+            nominal_calibration(rig).save(CaptureLayout(tmp).calibration)
             rig.calibration().save(tmp / TRUTH_FILE)
         else:
-            rig.calibration().save(tmp / "calibration.yaml")
+            rig.calibration().save(CaptureLayout(tmp).calibration)
         stream: Iterable[dict[str, Any]] = _run(tasks, workers, config, tmp)
         if progress is not None:
             stream = progress(stream, len(tasks))
         rows = list(stream)
-        write_text_atomic(tmp / "frames.csv", _csv(FRAMES_COLUMNS, (r["frames"] for r in rows)))
-        write_text_atomic(tmp / "ground_truth.csv", _csv(GT_COLUMNS, (r["gt"] for r in rows)))
-        write_text_atomic(tmp / "scene.csv", _csv(SCENE_COLUMNS, (r["scene"] for r in rows)))
+        layout = CaptureLayout(tmp)
+        write_table(layout.frames, FRAMES_COLUMNS, (r["frames"] for r in rows))
+        write_table(layout.ground_truth, GT_COLUMNS, (r["gt"] for r in rows))
+        write_table(tmp / "scene.csv", SCENE_COLUMNS, (r["scene"] for r in rows))
         positives = sum(int(r["gt"][5]) for r in rows)
         meta = {"generator": "artuga synth", "seed": config.seed, "frames": config.frames,
                 "visual_size": list(config.visual_size), "positives": positives,
-                "marker": {"dictionary": "DICT_5X5_50", "ids": list(marker.MARKER_IDS),
+                "marker": {"dictionary": marker.DICTIONARY_NAME, "ids": list(marker.MARKER_IDS),
                            "pad_size_m": marker.PAD_SIZE, "pad_height_m": marker.PAD_HEIGHT},
                 "config": asdict(config)}
         if not config.calibration:  # keep the normal mode's capture.yaml as it was
             del meta["config"]["calibration"]
         import yaml
 
-        write_text_atomic(tmp / "capture.yaml", yaml.safe_dump(meta, sort_keys=False))
+        write_text_atomic(layout.info, yaml.safe_dump(meta, sort_keys=False))
     return {"out": str(out), "frames": config.frames, "positives": positives,
             "negatives": config.frames - positives, "workers": workers,
             "seconds": round(time.perf_counter() - start, 3), "cpu_count": os.cpu_count()}

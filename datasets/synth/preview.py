@@ -12,47 +12,31 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pandas as pd
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
-from artuga.datasets.capture import CaptureLayout
-from artuga.fusion.calibration import Calibration, load_calibration
+from artuga.datasets.capture import CaptureLayout, list_frames, read_ground_truth
+from artuga.datasets.clouds import read_cloud
+from artuga.geometry.calibration import Calibration, load_calibration
+from artuga.geometry.projection import project_cloud
+from artuga.geometry.se3 import apply, invert
 
 TILE = (320, 240)
 
 
-def read_pcd_xyzi(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read the binary x y z intensity PCD that `artuga synth` writes: (N, 3), (N,)."""
-    raw = path.read_bytes()
-    end = raw.index(b"DATA binary\n") + len(b"DATA binary\n")
-    data = np.frombuffer(raw[end:], "<f4").reshape(-1, 4)
-    return data[:, :3], data[:, 3]
-
-
 def lidar_in_visual(cal: Calibration, xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Project LiDAR points (N, 3) into the visual image: pixels (M, 2), depth (M,), kept index (M,)."""
-    T = cal.T_visual_lidar
-    pc = xyz @ T[:3, :3].T + T[:3, 3]
-    keep = np.flatnonzero(pc[:, 2] > 0.1)
-    uv, _ = cv2.projectPoints(pc[keep].reshape(-1, 1, 3).astype(np.float64), np.zeros(3), np.zeros(3),
-                              cal.visual.K, cal.visual.dist)
-    uv = uv.reshape(-1, 2)
-    W, H = cal.visual.width, cal.visual.height
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
-    return uv[inside], pc[keep[inside], 2], keep[inside]
+    proj = project_cloud(xyz, cal.T_visual_lidar, cal.visual.K, cal.visual.dist, cal.visual.width,
+                         cal.visual.height, min_depth=0.1)
+    return proj.uv, proj.depth, proj.index
 
 
 def box_in_thermal(cal: Calibration, box: np.ndarray, depth: float) -> np.ndarray:
     """Carry a visual xyxy box (4,) to thermal pixels through the plane z = depth (visual frame)."""
     assert cal.thermal is not None and cal.T_visual_thermal is not None
     x0, y0, x1, y1 = box
-    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64).reshape(-1, 1, 2)
-    n = cv2.undistortPoints(corners, cal.visual.K, cal.visual.dist).reshape(-1, 2)
-    pts_v = np.c_[n * depth, np.full(len(n), depth)]
-    T_tv = np.linalg.inv(cal.T_visual_thermal)
-    pts_t = pts_v @ T_tv[:3, :3].T + T_tv[:3, 3]
-    uv, _ = cv2.projectPoints(pts_t.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), cal.thermal.K, cal.thermal.dist)
-    uv = uv.reshape(-1, 2)
+    n = cal.visual.undistort(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64))
+    pts_t = apply(invert(cal.T_visual_thermal), np.c_[n * depth, np.full(len(n), depth)])
+    uv = cal.thermal.project(pts_t)
     return np.array([*uv.min(0), *uv.max(0)])
 
 
@@ -69,21 +53,20 @@ def _label(img: np.ndarray, text: str) -> None:
     cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
 
 
-def preview_tiles(capture: Path, frame: str, gt_row: pd.Series | None, cal: Calibration) -> list[np.ndarray]:
+def preview_tiles(capture: Path, frame: str, box: np.ndarray | None, cal: Calibration) -> list[np.ndarray]:
+    """The frame's three tiles (visual, thermal, LiDAR in the visual camera), the box (4,) drawn when given."""
     lay = CaptureLayout(capture)
     vis = cv2.imread(str(lay.visual(frame)), cv2.IMREAD_COLOR)
     th = cv2.imread(str(lay.thermal(frame)), cv2.IMREAD_UNCHANGED)
     if vis is None or th is None:
         raise DataError("cannot read the frame's images", lay.visual(frame))
-    xyz, inten = read_pcd_xyzi(lay.lidar(frame))
-    box = None
-    if gt_row is not None and int(gt_row["objectness"]) == 1:
-        box = gt_row[["xmin", "ymin", "xmax", "ymax"]].to_numpy(float)
-    uv, depth, idx = lidar_in_visual(cal, xyz)
+    cloud = read_cloud(lay.lidar(frame))
+    uv, depth, idx = lidar_in_visual(cal, cloud.xyz)
     W, H = cal.visual.width, cal.visual.height
     lid = np.zeros((H, W), np.uint8)
-    val = np.clip(inten[idx] / 255.0 * 255 * 1.5, 0, 255).astype(np.uint8)
-    lid[uv[:, 1].astype(int), uv[:, 0].astype(int)] = val
+    val = np.clip(cloud.intensity[idx] / 255.0 * 255 * 1.5, 0, 255).astype(np.uint8)
+    px = np.floor(uv + 0.5).astype(int)  # pixel centres at integer uv (artuga.geometry.projection)
+    lid[px[:, 1], px[:, 0]] = val
     lid = cv2.dilate(lid, np.ones((5, 5), np.uint8))
     lid_c = cv2.applyColorMap(lid, cv2.COLORMAP_VIRIDIS)
     lid_c[lid == 0] = 0
@@ -107,15 +90,16 @@ def preview_tiles(capture: Path, frame: str, gt_row: pd.Series | None, cal: Cali
 
 
 def write_preview(capture: str | Path, out: str | Path, max_rows: int = 4) -> None:
-    """Write a PNG grid of up to ``max_rows`` frames (positives first, one negative if any)."""
+    """Write a PNG grid of up to ``max_rows`` frames (positives first, one negative or unlabelled frame if any)."""
     capture = Path(capture)
     lay = CaptureLayout(capture)
     cal = load_calibration(lay.calibration)
-    gt = pd.read_csv(lay.ground_truth, dtype={"frame": str})
-    pos = gt[gt["objectness"] == 1]
-    neg = gt[gt["objectness"] == 0]
-    chosen = pd.concat([pos.head(max_rows - (1 if len(neg) else 0)), neg.head(1)]).head(max_rows)
-    rows = [np.hstack(preview_tiles(capture, r["frame"], r, cal)) for _, r in chosen.iterrows()]
+    frames, _ = list_frames(capture)
+    truth = read_ground_truth(capture) or {}
+    pos = [f for f in frames if f in truth and truth[f][1] == 1]
+    neg = [f for f in frames if f not in truth or truth[f][1] == 0]
+    chosen = (pos[: max_rows - (1 if neg else 0)] + neg[:1])[:max_rows]
+    rows = [np.hstack(preview_tiles(capture, f, truth[f][0] if f in pos else None, cal)) for f in chosen]
     grid = np.vstack(rows)
     with atomic_path(out) as tmp:
         if not cv2.imwrite(str(tmp), grid):

@@ -11,12 +11,12 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from artuga.datasets.synth import marker
 from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.scene import PAD, Scene, sensor_pose
 from artuga.datasets.synth.textures import sample
-from artuga.fusion.calibration import CameraModel
+from artuga.geometry import marker
+from artuga.geometry.camera import CameraModel
 
 _RAY_CACHE: dict[tuple, np.ndarray] = {}
 SUN_HEATING_K = 14.0  # temperature rise of a black surface in full sun
@@ -26,11 +26,8 @@ def camera_rays(cam: CameraModel) -> np.ndarray:
     """(H * W, 3) float32 unit rays in the camera frame through each pixel centre, distortion undone."""
     key = (cam.width, cam.height, cam.K.tobytes(), np.asarray(cam.dist, float).tobytes())
     if key not in _RAY_CACHE:
-        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
-        pts = np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2)
-        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
-        n = cv2.undistortPoints(pts, cam.K, cam.dist, None, None, None, crit).reshape(-1, 2)
-        rays = np.concatenate([n, np.ones((len(n), 1))], 1)
+        xn, yn = cam.pixel_grid_rays()
+        rays = np.stack([xn, yn, np.ones(len(xn))], 1)
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         if len(_RAY_CACHE) >= 4:  # a rig has two cameras; keep memory flat across rigs
             _RAY_CACHE.clear()
@@ -52,8 +49,7 @@ def _cull(cam: CameraModel, R: np.ndarray, C: np.ndarray, solids: list[Solid]) -
         if (pc[:, 2] <= 0.05).any():
             out.append(None)
             continue
-        u = cam.K[0, 0] * pc[:, 0] / pc[:, 2] + cam.K[0, 2]
-        v = cam.K[1, 1] * pc[:, 1] / pc[:, 2] + cam.K[1, 2]
+        u, v = cam.pinhole_project(pc)
         u0, u1 = int(max(0, u.min() - margin)), int(min(W, u.max() + margin + 1))
         v0, v1 = int(max(0, v.min() - margin)), int(min(H, v.max() + margin + 1))
         if u0 >= u1 or v0 >= v1:

@@ -14,25 +14,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from artuga.fusion.calibration import Calibration, CameraModel
-
-
-def rotation_xyz(rx_deg: float, ry_deg: float, rz_deg: float) -> np.ndarray:
-    """(3, 3) rotation Rz @ Ry @ Rx from angles in degrees."""
-    rx, ry, rz = (math.radians(v) for v in (rx_deg, ry_deg, rz_deg))
-    cx, sx, cy, sy, cz, sz = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry), math.cos(rz), math.sin(rz)
-    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
-
-
-def rigid(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
-    """(4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation."""
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = np.asarray(t, dtype=float)
-    return T
+from artuga.geometry.calibration import Calibration
+from artuga.geometry.camera import CameraModel
+from artuga.geometry.se3 import rigid, rotation_xyz
 
 
 def pinhole(width: int, height: int, hfov_deg: float, dist: list[float],

@@ -12,10 +12,11 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from artuga.datasets.synth import marker
 from artuga.datasets.synth.raycast import Solid
-from artuga.datasets.synth.rig import Rig, rotation_xyz
+from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.textures import SURFACES, GroundGrid, GroundMaps, ground_maps, noise, paint_decoys
+from artuga.geometry import marker
+from artuga.geometry.se3 import rotation_xyz
 
 GRID_LIMIT = 6.0  # |x|, |y| of the flight volume (m)
 ALTITUDE_RANGE = (0.5, 8.0)
@@ -104,9 +105,9 @@ def sample_lighting(rng: np.random.Generator) -> Lighting:
     return Lighting(mode, sun_dir, sun, ambient, float(2 ** rng.uniform(-0.6, 0.6)), float(t_air))
 
 
-def _ray_to_ground(pose: Pose, rig: Rig, u: float, v: float, z: float = 0.0) -> np.ndarray | None:
-    K = rig.visual.K
-    d = pose.rotation() @ np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+def ray_to_ground(pose: Pose, rig: Rig, u: float, v: float, z: float = 0.0) -> np.ndarray | None:
+    """World point (3,) where the visual pixel (u, v)'s pinhole ray meets the plane at height z (None: upwards)."""
+    d = pose.rotation() @ rig.visual.pinhole_ray(u, v)
     if d[2] > -1e-3:
         return None
     t = (z - pose.alt) / d[2]
@@ -117,8 +118,7 @@ def project_points(pose: Pose, rig: Rig, pts: np.ndarray) -> tuple[np.ndarray, n
     """World points (N, 3) -> visual pixels (N, 2) with distortion, and camera depth (N,)."""
     R_wc = pose.rotation()
     pc = (pts - pose.centre()) @ R_wc
-    uv, _ = cv2.projectPoints(pc.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), rig.visual.K, rig.visual.dist)
-    return uv.reshape(-1, 2), pc[:, 2]
+    return rig.visual.project(pc), pc[:, 2]
 
 
 def marker_in_view_fraction(pose: Pose, rig: Rig) -> float:
@@ -139,10 +139,6 @@ def marker_in_view_fraction(pose: Pose, rig: Rig) -> float:
 def sample_pose(rng: np.random.Generator, rig: Rig, intent: str) -> Pose:
     """Draw a pose: for 'positive'/'covered' the pad centre falls inside the image, for
     'out_of_view' the pad is entirely outside it. Rejection sampling, seeded."""
-    if intent == "calibration":  # artuga synth --calibration (datasets/synth/calibration.py)
-        from artuga.datasets.synth.calibration import sample_calibration_pose
-
-        return sample_calibration_pose(rng, rig)
     W, H = rig.visual.width, rig.visual.height
     for _ in range(200):
         alt = rng.uniform(*ALTITUDE_RANGE)
@@ -155,7 +151,7 @@ def sample_pose(rng: np.random.Generator, rig: Rig, intent: str) -> Pose:
                 return pose
             continue
         u, v = rng.uniform(0.12, 0.88) * W, rng.uniform(0.12, 0.88) * H
-        hit = _ray_to_ground(level, rig, u, v, marker.PAD_HEIGHT)
+        hit = ray_to_ground(level, rig, u, v, marker.PAD_HEIGHT)
         if hit is None:
             continue
         x, y = -hit[0], -hit[1]
@@ -174,7 +170,7 @@ def footprint_grid(pose: Pose, rig: Rig, max_texels: int = 800, margin: float = 
         R, C = sensor_pose(pose, T)
         for u in np.linspace(0, cam.width, 5):
             for v in np.linspace(0, cam.height, 5):
-                d = R @ np.array([(u - cam.K[0, 2]) / cam.K[0, 0], (v - cam.K[1, 2]) / cam.K[1, 1], 1.0])
+                d = R @ cam.pinhole_ray(u, v)
                 d *= 1.08  # distortion widens the corners a little
                 if d[2] < -1e-3:
                     pts.append(C[:2] + (-C[2] / d[2]) * d[:2])
@@ -281,11 +277,8 @@ def shadow_map(grid: GroundGrid, solids: list[Solid], sun_dir: np.ndarray, softn
 
 
 def sample_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
-    """Everything random about one frame, drawn from ``rng`` in a fixed order."""
-    if intent == "calibration":  # artuga synth --calibration (datasets/synth/calibration.py)
-        from artuga.datasets.synth.calibration import sample_calibration_scene
-
-        return sample_calibration_scene(rng, rig)
+    """Everything random about one frame, drawn from ``rng`` in a fixed order (intent: positive,
+    out_of_view or covered; calibration views: datasets/synth/calibration.py)."""
     lighting = sample_lighting(rng)
     surface = str(rng.choice(SURFACES, p=[0.35, 0.3, 0.15, 0.2]))
     pose = sample_pose(rng, rig, intent)

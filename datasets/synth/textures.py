@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from artuga.datasets.synth import marker
+from artuga.geometry import marker
 
 SURFACES = ("concrete", "grass", "sea", "deck")
 

@@ -1,4 +1,4 @@
-"""calibration.yaml (docs/formats.md#calibration): camera models and the extrinsics between sensors.
+"""The rig and its file, calibration.yaml (docs/formats.md#calibration): cameras and the extrinsics.
 
 Camera frames follow OpenCV (x right, y down, z forward). ``T_visual_lidar``
 maps a point in the LiDAR frame into the visual camera frame;
@@ -8,7 +8,7 @@ camera frame. All matrices are 4x4 row-major lists in the YAML file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,30 +16,10 @@ import numpy as np
 import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
+from artuga.geometry.camera import DIST_LENGTHS, CameraModel
+from artuga.geometry.se3 import invert
 
 ROTATION_TOL = 1e-4  # docs/formats.md#calibration: real files round to ~6 digits
-DIST_LENGTHS = (4, 5, 8, 12, 14)
-
-
-@dataclass(frozen=True)
-class CameraModel:
-    """A pinhole camera with OpenCV distortion.
-
-    K: (3, 3) intrinsics; dist: (n,) OpenCV coefficients, n in {4, 5, 8, 12, 14}.
-    """
-
-    width: int
-    height: int
-    K: np.ndarray
-    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "width": int(self.width),
-            "height": int(self.height),
-            "K": [[float(v) for v in row] for row in np.asarray(self.K, dtype=float)],
-            "dist": [float(v) for v in np.asarray(self.dist, dtype=float).ravel()],
-        }
 
 
 @dataclass(frozen=True)
@@ -59,6 +39,20 @@ class Calibration:
         if self.T_visual_thermal is not None:
             out["T_visual_thermal"] = _matrix_list(self.T_visual_thermal)
         return out
+
+    def lidar_to_camera(self, camera: str = "visual") -> tuple[CameraModel, np.ndarray]:
+        """(CameraModel, T (4, 4) camera <- LiDAR) of the visual or thermal camera.
+
+        thermal: T_thermal_lidar = inv(T_visual_thermal) . T_visual_lidar. Raises ValueError
+        for another name, or for thermal when the rig has no thermal camera.
+        """
+        if camera == "visual":
+            return self.visual, np.asarray(self.T_visual_lidar, dtype=np.float64)
+        if camera == "thermal":
+            if self.thermal is None or self.T_visual_thermal is None:
+                raise ValueError("the calibration describes no thermal camera")
+            return self.thermal, invert(np.asarray(self.T_visual_thermal, dtype=np.float64)) @ self.T_visual_lidar
+        raise ValueError(f"camera must be visual or thermal, got {camera!r}")
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=120)

@@ -1,28 +1,15 @@
-"""Point-cloud files: PCD (ascii, binary, binary_compressed), PLY and KITTI .bin.
+"""PCD files (Point Cloud Library format v0.7): the one PCD reader and writer.
 
-Every reader returns a :class:`Cloud`: ``xyz`` (N, 3) float64 in the sensor
-frame, ``intensity`` (N,) float64 (zeros when the file has none), and
-``index`` (N,) int64, the row of each point in the file, so that a point kept
-after dropping NaN/inf rows can still be named by its original index.
-Points with a non-finite coordinate or intensity are dropped and counted in
-``dropped``.
-
-PCD: the header is parsed here (so a truncated file is caught: the data must
-hold POINTS points) and all three encodings are decoded here with numpy
-(``ascii``: parsed as float64; ``binary``: a structured dtype;
-``binary_compressed``: liblzf decompression, then one column per field). The
-tests check every decoder against open3d's tensor API
-(``open3d.t.io.read_point_cloud``), which reads the same files with their
-intensity; ours is used because it is faster than open3d's ascii reader, keeps
-float64 precision, and reports a truncated file instead of returning fewer
-points. :func:`read_cloud_open3d` is the open3d path. PLY goes through open3d.
-``.bin`` is KITTI's float32 x, y, z, intensity.
+The header is parsed here (so a truncated file is caught: the data must hold POINTS
+points) and all three encodings are decoded with numpy (``ascii``: parsed as float64;
+``binary``: a structured dtype; ``binary_compressed``: liblzf decompression, then one
+column per field). :func:`pcd_bytes` writes binary x y z intensity (float32), as
+Ouster/PCL tools and open3d read it; ``artuga synth`` writes every cloud with it.
+:mod:`artuga.datasets.clouds` wraps both into the cloud reader for every format.
 """
 
 from __future__ import annotations
 
-import contextlib
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,83 +17,8 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
 
-CLOUD_SUFFIXES = (".pcd", ".ply", ".bin")
 INTENSITY_NAMES = ("intensity", "intensities", "reflectance", "scalar_intensity", "remission", "i")
 
-
-@dataclass(frozen=True)
-class Cloud:
-    """A point cloud after dropping non-finite points.
-
-    xyz: (N, 3) float64; intensity: (N,) float64; index: (N,) int64 row of each
-    point in the file; dropped: number of rows removed (NaN/inf); total = N + dropped.
-    """
-
-    xyz: np.ndarray
-    intensity: np.ndarray
-    index: np.ndarray
-    dropped: int
-    path: Path | None = None
-
-    def __len__(self) -> int:
-        return int(self.xyz.shape[0])
-
-    @property
-    def has_intensity(self) -> bool:
-        return bool(self.intensity.size) and bool(np.any(self.intensity != 0))
-
-
-def make_cloud(xyz: np.ndarray, intensity: np.ndarray | None = None, path: Path | None = None) -> Cloud:
-    """Build a :class:`Cloud` from raw rows, dropping rows with a non-finite value.
-
-    xyz: (N, 3); intensity: (N,) or None (zeros).
-    """
-    xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
-    if intensity is None:
-        inten = np.zeros(xyz.shape[0], dtype=np.float64)
-    else:
-        inten = np.asarray(intensity, dtype=np.float64).reshape(-1)
-        if inten.shape[0] != xyz.shape[0]:
-            raise DataError(f"intensity has {inten.shape[0]} values for {xyz.shape[0]} points", path)
-    finite = np.isfinite(xyz).all(axis=1) & np.isfinite(inten)
-    if finite.all():
-        return Cloud(xyz, inten, np.arange(xyz.shape[0], dtype=np.int64), 0, path)
-    idx = np.flatnonzero(finite).astype(np.int64)
-    return Cloud(xyz[idx], inten[idx], idx, int(xyz.shape[0] - idx.size), path)
-
-
-def read_cloud(path: str | Path) -> Cloud:
-    """Read a .pcd, .ply or KITTI .bin file; raise DataError naming it when missing or malformed."""
-    path = Path(path)
-    if not path.exists():
-        raise DataError("point cloud not found", path)
-    if not path.is_file():
-        raise DataError("point cloud is not a file", path)
-    suffix = path.suffix.lower()
-    if suffix == ".bin":
-        return _read_kitti_bin(path)
-    if suffix == ".pcd":
-        return _read_pcd(path)
-    if suffix == ".ply":
-        return _read_ply(path)
-    raise DataError(f"unknown point-cloud format {suffix!r} (expected .pcd, .ply or .bin)", path)
-
-
-# --------------------------------------------------------------------------- KITTI .bin
-
-def _read_kitti_bin(path: Path) -> Cloud:
-    try:
-        blob = path.read_bytes()
-    except OSError as exc:
-        raise DataError(f"cannot read ({exc})", path) from exc
-    if len(blob) % 16:
-        raise DataError(f"KITTI .bin size {len(blob)} bytes is not a multiple of 16 "
-                        "(x, y, z, intensity float32)", path)
-    rows = np.frombuffer(blob, dtype="<f4").reshape(-1, 4)
-    return make_cloud(rows[:, :3], rows[:, 3], path)
-
-
-# --------------------------------------------------------------------------- PCD
 
 @dataclass(frozen=True)
 class PcdHeader:
@@ -190,7 +102,8 @@ def _pcd_columns(header: PcdHeader) -> dict[str, tuple[int, str]]:
     return out
 
 
-def _intensity_field(names: list[str]) -> str | None:
+def intensity_field(names: list[str]) -> str | None:
+    """The field that holds intensity (first of INTENSITY_NAMES, any case), or None."""
     lower = {n.lower(): n for n in names}
     for cand in INTENSITY_NAMES:
         if cand in lower:
@@ -198,14 +111,18 @@ def _intensity_field(names: list[str]) -> str | None:
     return None
 
 
-def _read_pcd(path: Path) -> Cloud:
+def read_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Decode a PCD file (ascii, binary or binary_compressed) -> xyz (N, 3) float64, intensity (N,) or None.
+
+    Raises DataError naming the file when it is unreadable, malformed or truncated.
+    """
     try:
         blob = path.read_bytes()
     except OSError as exc:
         raise DataError(f"cannot read ({exc})", path) from exc
     header = parse_pcd_header(blob, path)
     if header.points == 0:
-        return make_cloud(np.zeros((0, 3)), np.zeros(0), path)
+        return np.zeros((0, 3)), np.zeros(0)
     if header.data == "binary":
         return _pcd_binary(blob, header, path)
     if header.data == "ascii":
@@ -213,7 +130,7 @@ def _read_pcd(path: Path) -> Cloud:
     return _pcd_binary_compressed(blob, header, path)
 
 
-def _pcd_binary(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
+def _pcd_binary(blob: bytes, header: PcdHeader, path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     specs = zip(header.fields, header.types, header.sizes, header.counts, strict=True)
     fields = [(f"f{i}_{name}", _numpy_dtype(t, s), (c,) if c > 1 else ())
               for i, (name, t, s, c) in enumerate(specs)]
@@ -224,18 +141,19 @@ def _pcd_binary(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
         raise DataError(f"PCD binary data is truncated: {have} bytes for {header.points} points of "
                         f"{dtype.itemsize} bytes", path)
     rec = np.frombuffer(blob, dtype=dtype, count=header.points, offset=header.data_offset)
-    return _cloud_from_record(rec, header, fields, path)
+    return _columns_from_record(rec, header, fields, path)
 
 
-def _cloud_from_record(rec: np.ndarray, header: PcdHeader, fields: list, path: Path) -> Cloud:
+def _columns_from_record(rec: np.ndarray, header: PcdHeader, fields: list,
+                         path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     by_name = {name: fields[i][0] for i, name in enumerate(header.fields)}
     xyz = np.stack([rec[by_name[a]].astype(np.float64).reshape(-1) for a in ("x", "y", "z")], axis=1)
-    iname = _intensity_field(header.fields)
+    iname = intensity_field(header.fields)
     inten = None if iname is None else rec[by_name[iname]].astype(np.float64).reshape(len(rec), -1)[:, 0]
-    return make_cloud(xyz, inten, path)
+    return xyz, inten
 
 
-def _pcd_ascii(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
+def _pcd_ascii(blob: bytes, header: PcdHeader, path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     text = blob[header.data_offset:].decode("ascii", errors="replace")
     ncols = sum(header.counts)
     try:
@@ -248,8 +166,8 @@ def _pcd_ascii(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
     rows = values[: ncols * header.points].reshape(header.points, ncols)
     cols = _pcd_columns(header)
     xyz = rows[:, [cols["x"][0], cols["y"][0], cols["z"][0]]]
-    iname = _intensity_field(header.fields)
-    return make_cloud(xyz, None if iname is None else rows[:, cols[iname][0]], path)
+    iname = intensity_field(header.fields)
+    return xyz, None if iname is None else rows[:, cols[iname][0]]
 
 
 def lzf_decompress(data: bytes, size: int) -> bytes:
@@ -289,7 +207,7 @@ def lzf_decompress(data: bytes, size: int) -> bytes:
     return bytes(out)
 
 
-def _pcd_binary_compressed(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
+def _pcd_binary_compressed(blob: bytes, header: PcdHeader, path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     off = header.data_offset
     if len(blob) < off + 8:
         raise DataError("PCD binary_compressed data is truncated (no size words)", path)
@@ -312,68 +230,9 @@ def _pcd_binary_compressed(blob: bytes, header: PcdHeader, path: Path) -> Cloud:
         cols[name] = np.frombuffer(raw, dtype="<" + _numpy_dtype(t, s), count=n * c, offset=pos).reshape(n, c)
         pos += nbytes
     xyz = np.stack([cols[a][:, 0].astype(np.float64) for a in ("x", "y", "z")], axis=1)
-    iname = _intensity_field(header.fields)
-    return make_cloud(xyz, None if iname is None else cols[iname][:, 0], path)
+    iname = intensity_field(header.fields)
+    return xyz, None if iname is None else cols[iname][:, 0]
 
-
-def _open3d_tensor():
-    try:
-        import open3d as o3d
-    except (ImportError, OSError):
-        return None
-    with contextlib.suppress(Exception):
-        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    return o3d
-
-
-def _cloud_from_o3d(pc, path: Path) -> Cloud:
-    keys = list(pc.point)
-    if "positions" not in keys:
-        return make_cloud(np.zeros((0, 3)), None, path)
-    xyz = pc.point["positions"].numpy()
-    iname = _intensity_field([k for k in keys if k != "positions"])
-    inten = None if iname is None else pc.point[iname].numpy().reshape(xyz.shape[0], -1)[:, 0]
-    return make_cloud(xyz, inten, path)
-
-
-def read_cloud_open3d(path: str | Path) -> Cloud:
-    """Read any cloud open3d knows (PCD, PLY, ...) through ``open3d.t.io.read_point_cloud``."""
-    path = Path(path)
-    o3d = _open3d_tensor()
-    if o3d is None:
-        raise DataError("open3d cannot be imported here", path)
-    if not path.is_file():
-        raise DataError("point cloud not found", path)
-    try:
-        pc = o3d.t.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
-    except Exception as exc:  # noqa: BLE001
-        raise DataError(f"open3d cannot read it ({exc})", path) from exc
-    return _cloud_from_o3d(pc, path)
-
-
-# --------------------------------------------------------------------------- PLY
-
-def _read_ply(path: Path) -> Cloud:
-    with open(path, "rb") as fh:
-        magic = fh.read(4)
-    if magic[:3] != b"ply":
-        raise DataError("not a PLY file (no 'ply' magic)", path)
-    o3d = _open3d_tensor()
-    if o3d is None:
-        raise DataError("reading PLY needs open3d, which cannot be imported here", path)
-    try:
-        pc = o3d.t.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
-    except Exception as exc:  # noqa: BLE001
-        raise DataError(f"cannot read PLY ({exc})", path) from exc
-    cloud = _cloud_from_o3d(pc, path)
-    m = re.search(rb"element vertex (\d+)", Path(path).read_bytes()[:4096])
-    if m and int(m.group(1)) != len(cloud) + cloud.dropped:
-        raise DataError(f"PLY is truncated or malformed: read {len(cloud) + cloud.dropped} of "
-                        f"{int(m.group(1))} vertices", path)
-    return cloud
-
-
-# --------------------------------------------------------------------------- writing
 
 def pcd_bytes(xyz: np.ndarray, intensity: np.ndarray | None = None) -> bytes:
     """Binary PCD v0.7 with fields x y z intensity (float32). xyz: (N, 3); intensity: (N,) or None."""
@@ -394,15 +253,3 @@ def write_pcd(path: str | Path, xyz: np.ndarray, intensity: np.ndarray | None = 
     data = pcd_bytes(xyz, intensity)
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
-
-
-def write_kitti_bin(path: str | Path, xyz: np.ndarray, intensity: np.ndarray | None = None) -> None:
-    """Write a KITTI .bin (float32 x, y, z, intensity) atomically."""
-    xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
-    n = xyz.shape[0]
-    body = np.zeros((n, 4), dtype="<f4")
-    body[:, :3] = xyz
-    if intensity is not None:
-        body[:, 3] = np.asarray(intensity, np.float32).reshape(n)
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(body.tobytes())

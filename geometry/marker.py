@@ -1,6 +1,10 @@
 """The ArTuga landing marker: an ArUco pattern with heated elements and
 retro-reflective parts, printed on the top of a slightly raised pad.
 
+The one definition of the marker: the simulator renders it, ``calibrate extrinsics``
+detects it, auto-annotation looks for it. Pad frame: origin at the pad centre on the
+ground, x east, y north, z up; the pad top is the plane z = PAD_HEIGHT.
+
 Layout (pad coordinates in metres, origin at the pad centre, x east, y north):
 
 - pad top: PAD_SIZE square, dark rubber;
@@ -13,6 +17,10 @@ Layout (pad coordinates in metres, origin at the pad centre, x east, y north):
   field and the pad edge, so the pattern itself shows in the LiDAR intensity;
 - five heated elements: one in each corner of the ring and one in the middle of
   the +x edge (the asymmetric one gives the orientation in thermal).
+
+Object points for pose estimation (:func:`aruco_object_points`, :func:`heater_object_points`,
+:func:`pad_grid_points`) and the pad-top maps (:func:`marker_textures`: visual albedo,
+heater coverage, LiDAR reflectivity) are given in the pad frame.
 """
 
 from __future__ import annotations
@@ -28,14 +36,16 @@ PAD_HEIGHT = 0.08
 FIELD_SIZE = 1.0
 BIG_SIZE = 0.84
 DICTIONARY = cv2.aruco.DICT_5X5_50
+DICTIONARY_NAME = "DICT_5X5_50"
 OUTER_ID = 0
 INNER_ID = 3
 MARKER_IDS = (OUTER_ID, INNER_ID)
 HEATER_SIZE = 0.08
+RING_WIDTH = 0.06  # the grey retro-reflective ring between the white field and the pad edge
 TEXTURE_PX = 2048
 
 # albedo (visual reflectance, 0..1), LiDAR reflectivity (0..1 Lambertian, > 1 retro-reflective)
-ALBEDO_PAD, ALBEDO_WHITE, ALBEDO_BLACK, ALBEDO_HEATER = 0.16, 0.86, 0.045, 0.35
+ALBEDO_PAD, ALBEDO_WHITE, ALBEDO_BLACK, ALBEDO_HEATER, ALBEDO_RING = 0.16, 0.86, 0.045, 0.35, 0.55
 REFL_PAD, REFL_WHITE, REFL_BLACK, REFL_RING, REFL_HEATER = 0.10, 1.6, 0.05, 2.4, 0.30
 
 
@@ -47,6 +57,37 @@ def heater_centres() -> np.ndarray:
 
 def aruco_dictionary() -> cv2.aruco.Dictionary:
     return cv2.aruco.getPredefinedDictionary(DICTIONARY)
+
+
+def inner_marker_size() -> float:
+    """Side (m) of the inner marker INNER_ID, printed in the outer marker's white centre cell."""
+    return 0.72 * (BIG_SIZE / (aruco_dictionary().markerSize + 2))
+
+
+def aruco_object_points() -> dict[int, np.ndarray]:
+    """Per ArUco id, the (4, 3) pad-frame corners in OpenCV order (TL, TR, BR, BL of the marker image).
+
+    Texture rows run north-up, so the marker image's top-left corner is at (-s/2, +s/2).
+    """
+    out = {}
+    for mid, side in ((OUTER_ID, BIG_SIZE), (INNER_ID, inner_marker_size())):
+        h = side / 2.0
+        out[mid] = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float) + [0, 0, PAD_HEIGHT]
+    return out
+
+
+def heater_object_points() -> np.ndarray:
+    """(5, 3) pad-frame centres of the heated elements on the pad top (the fifth is the asymmetric one)."""
+    c = heater_centres()
+    return np.concatenate([c, np.full((5, 1), PAD_HEIGHT)], 1)
+
+
+def pad_grid_points() -> np.ndarray:
+    """(13, 3) pad-top points (corners, edge middles, a ring of 4 and the centre) for 3D-3D fits."""
+    h, q = PAD_SIZE / 2, PAD_SIZE / 4
+    xy = [(sx * h, sy * h) for sx in (-1, 1) for sy in (-1, 1)] + [(h, 0), (-h, 0), (0, h), (0, -h)]
+    xy += [(sx * q, sy * q) for sx in (-1, 1) for sy in (-1, 1)] + [(0, 0)]
+    return np.array([[x, y, PAD_HEIGHT] for x, y in xy])
 
 
 @dataclass(frozen=True)
@@ -84,9 +125,9 @@ def marker_textures(n: int = TEXTURE_PX) -> MarkerTextures:
     heat = np.zeros((n, n), np.float32)
 
     f0, f1 = _to_px(-FIELD_SIZE / 2, n), _to_px(FIELD_SIZE / 2, n)
-    r0, r1 = _to_px(-(FIELD_SIZE / 2 + 0.06), n), _to_px(FIELD_SIZE / 2 + 0.06, n)
+    r0, r1 = _to_px(-(FIELD_SIZE / 2 + RING_WIDTH), n), _to_px(FIELD_SIZE / 2 + RING_WIDTH, n)
     refl[r0:r1, r0:r1] = REFL_RING
-    albedo[r0:r1, r0:r1] = 0.55  # grey retro-reflective tape
+    albedo[r0:r1, r0:r1] = ALBEDO_RING  # grey retro-reflective tape
     albedo[f0:f1, f0:f1] = ALBEDO_WHITE
     refl[f0:f1, f0:f1] = REFL_WHITE
 
@@ -95,8 +136,7 @@ def marker_textures(n: int = TEXTURE_PX) -> MarkerTextures:
     big = cv2.aruco.generateImageMarker(dictionary, OUTER_ID, cells)
     big = cv2.resize(big, (b1 - b0, b1 - b0), interpolation=cv2.INTER_NEAREST)
     is_black = big < 128
-    cell = BIG_SIZE / cells
-    inner = 0.72 * cell
+    inner = inner_marker_size()
     i0, i1 = _to_px(-inner / 2, n), _to_px(inner / 2, n)
     small = cv2.aruco.generateImageMarker(dictionary, INNER_ID, cells)
     small = cv2.resize(small, (i1 - i0, i1 - i0), interpolation=cv2.INTER_NEAREST) < 128

@@ -1,0 +1,58 @@
+"""Options of `artuga fuse` and `artuga project` (one declaration each: the commands' defaults are read from here).
+
+Light on purpose (no numpy, no OpenCV): the command module imports it at load time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+FIT_MODES = ("letterbox", "crop", "stretch")
+THERMAL_DEPTHS = ("plane", "lidar")
+RENDER_MODES = ("intensity", "range", "depth")  # what a LiDAR image's pixel holds (fusion/lidar_render.py)
+DEFAULT_MAX_RANGE = 80.0  # metres mapped to the largest code (range/depth rendering)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """How `artuga project` renders a projected cloud (:func:`artuga.fusion.lidar_render.render`).
+
+    mode: RENDER_MODES; bits: 8 or 16; max_range: metres mapped to the largest code;
+    intensity_max: intensity mapped to the largest code (None: 1, 255 or 65535 by the data);
+    densify: fill empty pixels from the nearest return within this many pixels (0: off).
+    """
+
+    mode: str = "intensity"
+    bits: int = 8
+    max_range: float = DEFAULT_MAX_RANGE
+    intensity_max: float | None = None
+    densify: int = 0
+
+
+@dataclass(frozen=True)
+class FuseConfig:
+    """How a capture is fused (docs/fusion.md).
+
+    size: output images are size x size; fit: FIT_MODES; thermal_range_k: kelvin mapped onto
+    0-255, None for a per-frame 1-99 % stretch; thermal_depth: THERMAL_DEPTHS (scene depth of
+    the thermal registration); thermal_densify: nearest-return dilation (px) of the per-pixel
+    LiDAR depth; lidar_render: RENDER_MODES; lidar_intensity_max: intensity mapped to 255;
+    lidar_max_range: metres mapped to 255 (range/depth); lidar_densify: nearest-return dilation
+    of the LiDAR channel in output pixels.
+    """
+
+    size: int = 160
+    fit: str = "letterbox"
+    thermal_range_k: tuple[float, float] | None = (273.15, 333.15)  # None: per-frame 1-99 % stretch
+    thermal_depth: str = "plane"
+    thermal_densify: int = 3
+    lidar_render: str = "intensity"
+    lidar_intensity_max: float = 255.0
+    lidar_max_range: float = DEFAULT_MAX_RANGE
+    lidar_densify: int = 1
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["thermal_range_k"] = None if self.thermal_range_k is None else list(self.thermal_range_k)
+        return d
