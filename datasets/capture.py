@@ -66,6 +66,11 @@ class CaptureLayout:
     def thermal(self, frame: str) -> Path:
         return self.root / "thermal" / f"{frame}.png"
 
+    def make_folders(self) -> None:
+        """Create the per-modality folders (visual/, thermal/, lidar/) of a new capture."""
+        for folder in (self.visual("x").parent, self.thermal("x").parent, self.lidar_path("x").parent):
+            folder.mkdir(parents=True, exist_ok=True)
+
     def lidar_path(self, frame: str, suffix: str = ".pcd") -> Path:
         """Where the frame's cloud in this format lives (a writer's target)."""
         return self.root / "lidar" / f"{frame}{suffix}"

@@ -17,7 +17,7 @@ from artuga.core.errors import DataError
 def write_preview(dataset: str | Path, out: str | Path, rows: int = 4, scale: int = 2) -> None:
     import cv2
     from artuga.core.io import atomic_path
-    from artuga.datasets.fused import read_labels
+    from artuga.datasets.fused import CHANNELS, read_labels
 
     root = Path(dataset)
     labels = read_labels(root / "labels.csv", root)
@@ -40,7 +40,7 @@ def write_preview(dataset: str | Path, out: str | Path, rows: int = 4, scale: in
             p2 = (int(round(r.xmax * scale)) - 1, int(round(r.ymax * scale)) - 1)
             for t in tiles:
                 cv2.rectangle(t, p1, p2, (0, 255, 0), 1)
-        for t, name in zip(tiles, ("visual", "thermal", "lidar", "stack"), strict=True):
+        for t, name in zip(tiles, (*CHANNELS, "stack"), strict=True):
             cv2.putText(t, name, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 255), 1, cv2.LINE_AA)
         cv2.putText(tiles[0], Path(r.image).stem, (4, t.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                     (255, 255, 0), 1, cv2.LINE_AA)

@@ -158,8 +158,7 @@ def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, ove
     rig = default_rig(config.visual_size)
     tasks = list(enumerate(config.plan()))
     with atomic_dir(out, overwrite=overwrite) as tmp:
-        for sub in ("visual", "thermal", "lidar"):
-            (tmp / sub).mkdir()
+        CaptureLayout(tmp).make_folders()
         if config.calibration:  # nominal extrinsics for the solver, the truth beside them
             nominal_calibration(rig).save(CaptureLayout(tmp).calibration)
             rig.calibration().save(tmp / TRUTH_FILE)
