@@ -74,11 +74,14 @@ def test_human_table_and_dropped_views(cli, capture, tmp_path):
     shutil.copytree(capture, cap)
     (cap / "thermal" / "000002.png").write_bytes(b"not a png")
     (cap / "lidar" / "000003.pcd").unlink()
+    frames = (cap / "frames.csv").read_text().splitlines()
+    (cap / "frames.csv").write_text("\n".join(frames[:-1]) + "\n")  # the capture listing leaves out 000013
     out = tmp_path / "solved.yaml"
     code, stdout, stderr = cli("calibrate", "extrinsics", "--capture", str(cap), "--out", str(out))
     assert code == 0, stderr
     assert stdout == ""
     assert "000002: thermal dropped" in stderr and "000003: lidar dropped" in stderr
+    assert "000012" in stderr and "000013" not in stderr and "views used of 13;" in stderr
     assert "wrote" in stderr and out.exists()
 
 
