@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
+from artuga.fusion.options import KITTI_CAMERA
 from artuga.geometry.calibration import ROTATION_TOL, Calibration, calibration_from_dict, camera_from_dict
 from artuga.geometry.camera import CameraModel
 
@@ -98,7 +99,7 @@ def kitti_to_transform(P2: np.ndarray, R0: np.ndarray, Tr: np.ndarray) -> tuple[
     return K, A @ R @ V
 
 
-def calibration_from_kitti(path: str | Path, width: int, height: int, camera: str = "P2") -> Calibration:
+def calibration_from_kitti(path: str | Path, width: int, height: int, camera: str = KITTI_CAMERA) -> Calibration:
     """Calibration (visual = the rectified camera of ``camera``) from a KITTI calib.txt."""
     path = Path(path)
     values = parse_kitti_calib(path)

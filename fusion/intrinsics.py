@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
+from artuga.fusion.options import IntrinsicsConfig
 from artuga.geometry.calibration import camera_from_dict
 from artuga.geometry.camera import CameraModel, project_points
 from artuga.geometry.se3 import apply, from_rvec
@@ -87,8 +88,9 @@ def find_chessboard(gray: np.ndarray, cols: int, rows: int) -> np.ndarray | None
     return cv2.cornerSubPix(gray, corners, SUBPIX_WINDOW, (-1, -1), criteria)
 
 
-def calibrate_intrinsics(images: list[Path], cols: int, rows: int, square: float, fix_aspect: bool = False,
-                         charuco: dict[str, Any] | None = None, model: str = "k5") -> IntrinsicsResult:
+def calibrate_intrinsics(images: list[Path], cols: int, rows: int, square: float,
+                         fix_aspect: bool = IntrinsicsConfig.fix_aspect, charuco: dict[str, Any] | None = None,
+                         model: str = IntrinsicsConfig.model) -> IntrinsicsResult:
     """Calibrate one camera from board views.
 
     images: paths; cols x rows: inner corners (chessboard) or squares (ChArUco);

@@ -1,4 +1,4 @@
-"""Options of `artuga fuse` and `artuga project` (one declaration each: the commands' defaults are read from here).
+"""Options of `artuga fuse`, `project` and `calibrate` (one declaration each: the commands read their defaults here).
 
 Light on purpose (no numpy, no OpenCV): the command module imports it at load time.
 """
@@ -56,3 +56,22 @@ class FuseConfig:
         d = asdict(self)
         d["thermal_range_k"] = None if self.thermal_range_k is None else list(self.thermal_range_k)
         return d
+
+
+INTRINSIC_MODELS = ("k5", "k4", "rational")
+KITTI_CAMERA = "P2"  # the KITTI projection matrix `calibrate import --kitti` reads by default
+
+
+@dataclass(frozen=True)
+class IntrinsicsConfig:
+    """How `artuga calibrate intrinsics` solves a camera (:func:`artuga.fusion.intrinsics.calibrate_intrinsics`).
+
+    board: inner corners COLSxROWS of a chessboard (ChArUco: squares); dictionary: ArUco dictionary of
+    a ChArUco board; fix_aspect: force fx = fy; model: INTRINSIC_MODELS (k5: k1 k2 p1 p2 k3,
+    k4: k3 = 0, rational: 8 coefficients).
+    """
+
+    board: str = "9x6"
+    dictionary: str = "DICT_4X4_50"
+    fix_aspect: bool = False
+    model: str = "k5"

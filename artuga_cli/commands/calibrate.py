@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, warn
 from artuga.core.errors import DataError, UsageError
+from artuga.fusion.options import INTRINSIC_MODELS, KITTI_CAMERA, IntrinsicsConfig
 from artuga.options import parse_size
 
 calibrate_app = typer.Typer(
@@ -41,7 +42,7 @@ def import_cmd(
     image_size: str | None = typer.Option(
         None, "--image-size",
         help="Image size WxH (required for KITTI; overrides the file's size otherwise)."),
-    camera: str = typer.Option("P2", "--camera", help="KITTI projection matrix to use (P0..P3)."),
+    camera: str = typer.Option(KITTI_CAMERA, "--camera", help="KITTI projection matrix to use (P0..P3)."),
     out: Path = typer.Option(..., "--out", help="calibration.yaml to write."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
@@ -116,14 +117,15 @@ Examples:
 
 def intrinsics_cmd(
     images: str = typer.Option(..., "--images", help="Glob of board views (quote it), e.g. 'left*.jpg'."),
-    board: str = typer.Option("9x6", "--board",
+    board: str = typer.Option(IntrinsicsConfig.board, "--board",
                               help="Chessboard inner corners COLSxROWS (ChArUco: squares)."),
     square: float = typer.Option(..., "--square", help="Square side in metres."),
     charuco: float | None = typer.Option(None, "--charuco", help="ChArUco board: marker side in metres."),
-    dictionary: str = typer.Option("DICT_4X4_50", "--dictionary",
+    dictionary: str = typer.Option(IntrinsicsConfig.dictionary, "--dictionary",
                                    help="ArUco dictionary of a ChArUco board."),
-    fix_aspect: bool = typer.Option(False, "--fix-aspect", help="Force fx = fy (CALIB_FIX_ASPECT_RATIO)."),
-    model: str = typer.Option("k5", "--model",
+    fix_aspect: bool = typer.Option(IntrinsicsConfig.fix_aspect, "--fix-aspect",
+                                    help="Force fx = fy (CALIB_FIX_ASPECT_RATIO)."),
+    model: str = typer.Option(IntrinsicsConfig.model, "--model",
                               help="Distortion: k5 (k1 k2 p1 p2 k3), k4 (k3 = 0), rational."),
     out: Path = typer.Option(..., "--out", help="camera.yaml to write (width, height, K, dist + report)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
@@ -135,7 +137,7 @@ def intrinsics_cmd(
     assert size is not None
     if square <= 0:
         raise UsageError("--square must be positive (metres)")
-    if model not in ("k5", "k4", "rational"):
+    if model not in INTRINSIC_MODELS:
         raise UsageError("--model must be k5, k4 or rational")
     paths = sorted(Path(p) for p in glob.glob(images))
     if not paths:
