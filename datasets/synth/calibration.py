@@ -27,6 +27,7 @@ from artuga.datasets.synth.scene import (
     sample_clutter,
     sensor_pose,
     shadow_map,
+    world_to_sensor,
 )
 from artuga.datasets.synth.textures import ground_maps
 from artuga.geometry import marker
@@ -50,7 +51,7 @@ def _outline_inside(pose: Pose, rig: Rig) -> bool:
     pts = marker.marker_outline(per_edge=4)
     for cam, T in ((rig.visual, np.eye(4)), (rig.thermal, rig.T_visual_thermal)):
         R, C = sensor_pose(pose, T)
-        pc = (pts - C) @ R
+        pc = world_to_sensor(pts, R, C)
         if (pc[:, 2] <= 0.3).any():
             return False
         uv = cam.project(pc)

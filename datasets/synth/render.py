@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3
 from artuga.datasets.synth.rig import Rig
-from artuga.datasets.synth.scene import PAD, Scene, sensor_pose
+from artuga.datasets.synth.scene import PAD, Scene, sensor_pose, world_to_sensor
 from artuga.datasets.synth.textures import sample
 from artuga.geometry import marker
 from artuga.geometry.camera import CameraModel
@@ -45,7 +45,7 @@ def _cull(cam: CameraModel, R: np.ndarray, C: np.ndarray, solids: list[Solid]) -
     margin = 0.03 * W + 2
     out: list[np.ndarray | None] = []
     for s in solids:
-        pc = (s.hull_points() - C) @ R
+        pc = world_to_sensor(s.hull_points(), R, C)
         if (pc[:, 2] <= 0.05).any():
             out.append(None)
             continue

@@ -50,6 +50,11 @@ def sensor_pose(pose: Pose, T_visual_sensor: np.ndarray) -> tuple[np.ndarray, np
     return R_wc @ T_visual_sensor[:3, :3], R_wc @ T_visual_sensor[:3, 3] + pose.centre()
 
 
+def world_to_sensor(pts: np.ndarray, R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """World points (N, 3) in the frame of a sensor with world rotation R (3, 3) and centre C (3,)."""
+    return (pts - C) @ R
+
+
 @dataclass(frozen=True)
 class Lighting:
     mode: str  # day, overcast, dusk, night
@@ -116,8 +121,7 @@ def ray_to_ground(pose: Pose, rig: Rig, u: float, v: float, z: float = 0.0) -> n
 
 def project_points(pose: Pose, rig: Rig, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 3) -> visual pixels (N, 2) with distortion, and camera depth (N,)."""
-    R_wc = pose.rotation()
-    pc = (pts - pose.centre()) @ R_wc
+    pc = world_to_sensor(pts, pose.rotation(), pose.centre())
     return rig.visual.project(pc), pc[:, 2]
 
 
