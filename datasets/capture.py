@@ -28,13 +28,14 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
 from artuga.datasets.clouds import CLOUD_SUFFIXES
+from artuga.datasets.fused import BOX_COLUMNS
 
 CALIBRATION = "calibration.yaml"
 FRAMES = "frames.csv"
 GROUND_TRUTH = "ground_truth.csv"
 CAPTURE_INFO = "capture.yaml"
 FRAMES_COLUMNS = ["frame", "timestamp", "altitude_m", "x_m", "y_m", "yaw_deg"]
-GT_COLUMNS = ["frame", "xmin", "ymin", "xmax", "ymax", "objectness"]
+GT_COLUMNS = ["frame", *BOX_COLUMNS, "objectness"]
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,7 @@ def read_ground_truth(root: str | Path) -> dict[str, tuple[np.ndarray, int]] | N
     for i, row in enumerate(df.itertuples(index=False)):
         try:
             obj = int(float(row.objectness))
-            box = np.array([row.xmin, row.ymin, row.xmax, row.ymax], dtype=np.float64)
+            box = np.array([getattr(row, c) for c in BOX_COLUMNS], dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise DataError(f"row {i + 2}: objectness/box is not a number", path) from exc
         if obj not in (0, 1):

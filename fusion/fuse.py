@@ -148,7 +148,9 @@ def label_rows(results: list[FrameResult], truth: dict[str, tuple[np.ndarray, in
     Without ground truth every row is unlabelled (objectness and box cells empty, NaN here);
     a frame missing from it, or whose box the fit cuts away, is negative (objectness 0).
     """
-    empty = {"xmin": np.nan, "ymin": np.nan, "xmax": np.nan, "ymax": np.nan}
+    from artuga.datasets.fused import BOX_COLUMNS
+
+    empty = dict.fromkeys(BOX_COLUMNS, np.nan)
     rows: list[dict[str, Any]] = []
     missing = emptied = 0
     for r in results:
@@ -169,7 +171,7 @@ def label_rows(results: list[FrameResult], truth: dict[str, tuple[np.ndarray, in
                 obj = 0
                 emptied += 1
         if obj == 1:
-            rows.append({"image": rel, "xmin": b[0], "ymin": b[1], "xmax": b[2], "ymax": b[3], "objectness": 1})
+            rows.append({"image": rel, **dict(zip(BOX_COLUMNS, b, strict=True)), "objectness": 1})
         else:
             rows.append({"image": rel, **empty, "objectness": 0})
     return rows, missing, emptied
