@@ -37,25 +37,17 @@ from pathlib import Path
 import numpy as np
 from artuga.core.errors import DataError
 from artuga.datasets.capture import CaptureLayout
-from artuga.datasets.clouds import read_cloud
+from artuga.datasets.clouds import Cloud, read_cloud
 from artuga.fusion import lidar_render
-from artuga.fusion.fit import make_fit
+from artuga.fusion.fit import Fit, make_fit
 from artuga.fusion.options import FuseConfig
-from artuga.fusion.register import (
-    FAR_DEPTH_M,
-    REGISTRATION_STEP,
-    coarse_rays,
-    fit_plane,
-    pixel_rays,
-    plane_depth,
-    thermal_maps,
-)
+from artuga.fusion.register import registration_maps, scene_plane
 from artuga.geometry.calibration import Calibration
-from artuga.geometry.projection import MIN_DEPTH, project_cloud
-from artuga.geometry.se3 import apply
+from artuga.geometry.projection import project_cloud
 
 
 def frame_seed(frame: str) -> int:
+    """The frame's seed (its ground-plane RANSAC): crc32 of its name, the same in every worker."""
     return zlib.crc32(frame.encode("utf-8"))
 
 
@@ -101,8 +93,26 @@ def read_thermal(path: Path, range_k: tuple[float, float] | None) -> np.ndarray:
     return np.clip((kelvin - lo) / (hi - lo), 0.0, 1.0)
 
 
+def lidar_channel(calib: Calibration, cloud: Cloud, fit: Fit, config: FuseConfig) -> np.ndarray:
+    """(size, size) uint8 LiDAR channel: the cloud rendered straight into the output raster (K scaled
+    and shifted with the fit), 0 outside the fitted image."""
+    proj = project_cloud(cloud.xyz, calib.T_visual_lidar, fit.camera(calib.visual.K), calib.visual.dist,
+                         config.size, config.size)
+    lidar = lidar_render.render(proj, config.lidar_render, cloud.intensity, bits=8,
+                                max_range=config.lidar_max_range, intensity_max=config.lidar_intensity_max,
+                                densify=config.lidar_densify)
+    x0, y0, x1, y1 = fit.content
+    mask = np.zeros_like(lidar)
+    mask[y0:y1, x0:x1] = 1
+    lidar *= mask
+    return lidar
+
+
 @dataclass
 class FrameResult:
+    """What happened to one frame: status fused, done (already there) or skipped (with the reason),
+    warnings, and which scene plane registered its thermal image (lidar, altitude, infinity)."""
+
     frame: str
     status: str  # fused | done (already there) | skipped
     reason: str = ""
@@ -133,60 +143,13 @@ def fuse_frame(calib: Calibration, layout_root: Path, frame: str, altitude: floa
         warnings.append(f"{cloud_path}: empty cloud, LiDAR channel left blank")
 
     fit = make_fit(vis_cam.width, vis_cam.height, config.size, config.fit)
-    # LiDAR channel, rendered straight into the output raster
-    K_out = fit.camera(vis_cam.K)
-    proj = project_cloud(cloud.xyz, calib.T_visual_lidar, K_out, vis_cam.dist, config.size, config.size)
-    lidar = lidar_render.render(proj, config.lidar_render, cloud.intensity, bits=8, max_range=config.lidar_max_range,
-                      intensity_max=config.lidar_intensity_max, densify=config.lidar_densify)
-    x0, y0, x1, y1 = fit.content
-    mask = np.zeros_like(lidar)
-    mask[y0:y1, x0:x1] = 1
-    lidar *= mask
-
-    # thermal registered through the scene depth
-    cam_pts = apply(calib.T_visual_lidar, cloud.xyz) if len(cloud) else np.zeros((0, 3))
-    cam_pts = cam_pts[cam_pts[:, 2] > MIN_DEPTH]
-    plane = fit_plane(cam_pts, frame_seed(frame))
-    if plane is not None:
-        normal, offset, plane_kind = plane[0], plane[1], "lidar"
-    elif altitude is not None and np.isfinite(altitude) and altitude > 0:
-        normal, offset, plane_kind = np.array([0.0, 0.0, -1.0]), float(altitude), "altitude"
-    else:
-        normal, offset, plane_kind = np.zeros(3), 0.0, "infinity"
-
-    def depth_of(xn: np.ndarray, yn: np.ndarray) -> np.ndarray:
-        if plane_kind == "infinity":
-            return np.full(xn.shape, FAR_DEPTH_M)
-        return plane_depth(xn, yn, normal, offset)
-
+    lidar = lidar_channel(calib, cloud, fit, config)
+    plane = scene_plane(calib, cloud.xyz, frame_seed(frame), altitude)
     per_pixel = config.thermal_depth == "lidar" and len(cloud) > 0
-    if not per_pixel:
-        # a plane maps visual pixels to thermal pixels smoothly: solve it on a grid every
-        # REGISTRATION_STEP pixels and interpolate bilinearly (see docs/fusion.md for the error)
-        xs, ys, gx, gy, (hs, ws) = coarse_rays(vis_cam, REGISTRATION_STEP)
-        mx, my = thermal_maps(calib, depth_of(xs, ys), xs, ys)
-        map_x = cv2.remap(mx.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        map_y = cv2.remap(my.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    else:
-        xn, yn = pixel_rays(vis_cam)
-        z = depth_of(xn, yn)
-        full = project_cloud(cloud.xyz, calib.T_visual_lidar, vis_cam.K, vis_cam.dist, vis_cam.width,
-                                vis_cam.height)
-        pix, win = lidar_render.zbuffer(full.uv, full.depth, vis_cam.width, vis_cam.height)
-        depth_img = np.full(vis_cam.width * vis_cam.height, np.inf, dtype=np.float32)
-        depth_img[pix] = full.depth[win]
-        if config.thermal_densify > 0:
-            k = 2 * config.thermal_densify + 1
-            depth_img = cv2.erode(depth_img.reshape(vis_cam.height, vis_cam.width), np.ones((k, k), np.uint8),
-                                  borderType=cv2.BORDER_CONSTANT, borderValue=float("inf")).ravel()
-        has = np.isfinite(depth_img)
-        z = np.where(has, depth_img.astype(np.float64), z)
-        map_x, map_y = thermal_maps(calib, z, xn, yn)
-        map_x = map_x.reshape(vis_cam.height, vis_cam.width)
-        map_y = map_y.reshape(vis_cam.height, vis_cam.width)
+    map_x, map_y = registration_maps(calib, plane, cloud.xyz if per_pixel else None, config.thermal_densify)
     registered = cv2.remap(thermal, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                            borderValue=0.0)
     thermal8 = np.clip(np.rint(fit.apply(registered) * 255.0), 0, 255).astype(np.uint8)
     visual8 = fit.apply(visual)
     fused = np.dstack([visual8, thermal8, lidar])
-    return fused, FrameResult(frame, "fused", warnings=tuple(warnings), plane=plane_kind)
+    return fused, FrameResult(frame, "fused", warnings=tuple(warnings), plane=plane.kind)

@@ -10,11 +10,14 @@ squares) in the visual camera frame, or per pixel the nearest LiDAR return
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from artuga.fusion.lidar_render import zbuffer
 from artuga.geometry.calibration import Calibration
 from artuga.geometry.camera import CameraModel, pixels
-from artuga.geometry.projection import MIN_DEPTH
-from artuga.geometry.se3 import invert
+from artuga.geometry.projection import MIN_DEPTH, project_cloud
+from artuga.geometry.se3 import apply, invert
 
 PLANE_THRESHOLD_M = 0.15
 PLANE_MIN_POINTS = 30
@@ -125,3 +128,69 @@ def thermal_maps(calib: Calibration, z: np.ndarray, xn: np.ndarray,
     u[behind] = -1e6
     v[behind] = -1e6
     return u.astype(np.float32), v.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ScenePlane:
+    """The scene for the registration: the plane n . p + d = 0 in the visual camera frame.
+
+    kind: ``lidar`` (fitted to the frame's cloud), ``altitude`` (z = altitude_m in front of a
+    nadir camera) or ``infinity`` (no plane: points at infinity, rotation only).
+    """
+
+    normal: np.ndarray
+    offset: float
+    kind: str
+
+    def depth(self, xn: np.ndarray, yn: np.ndarray) -> np.ndarray:
+        """Camera z of each ray (xn, yn, 1) on the plane (each (N,)); FAR_DEPTH_M where it misses."""
+        if self.kind == "infinity":
+            return np.full(xn.shape, FAR_DEPTH_M)
+        return plane_depth(xn, yn, self.normal, self.offset)
+
+
+def scene_plane(calib: Calibration, xyz: np.ndarray, seed: int, altitude: float | None) -> ScenePlane:
+    """The ground plane of a frame: fitted to its cloud (xyz (N, 3), LiDAR frame), else z = altitude, else none."""
+    cam_pts = apply(calib.T_visual_lidar, xyz) if len(xyz) else np.zeros((0, 3))
+    cam_pts = cam_pts[cam_pts[:, 2] > MIN_DEPTH]
+    plane = fit_plane(cam_pts, seed)
+    if plane is not None:
+        return ScenePlane(plane[0], plane[1], "lidar")
+    if altitude is not None and np.isfinite(altitude) and altitude > 0:
+        return ScenePlane(np.array([0.0, 0.0, -1.0]), float(altitude), "altitude")
+    return ScenePlane(np.zeros(3), 0.0, "infinity")
+
+
+def registration_maps(calib: Calibration, plane: ScenePlane, xyz: np.ndarray | None,
+                      densify: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.remap`` maps (map_x, map_y), each (H, W) float32 over the visual image, into the thermal image.
+
+    xyz None: the plane everywhere, solved on a grid every REGISTRATION_STEP pixels and
+    interpolated bilinearly (a plane maps visual pixels to thermal pixels smoothly; see
+    docs/fusion.md for the error). xyz (N, 3) LiDAR points: per pixel the nearest return
+    (z-buffer, then a ``densify``-pixel nearest-return dilation) where there is one, the plane
+    elsewhere.
+    """
+    import cv2
+
+    cam = calib.visual
+    if xyz is None:
+        xs, ys, gx, gy, (hs, ws) = coarse_rays(cam, REGISTRATION_STEP)
+        mx, my = thermal_maps(calib, plane.depth(xs, ys), xs, ys)
+        map_x = cv2.remap(mx.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        map_y = cv2.remap(my.reshape(hs, ws), gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return map_x, map_y
+    xn, yn = pixel_rays(cam)
+    z = plane.depth(xn, yn)
+    full = project_cloud(xyz, calib.T_visual_lidar, cam.K, cam.dist, cam.width, cam.height)
+    pix, win = zbuffer(full.uv, full.depth, cam.width, cam.height)
+    depth_img = np.full(cam.width * cam.height, np.inf, dtype=np.float32)
+    depth_img[pix] = full.depth[win]
+    if densify > 0:
+        k = 2 * densify + 1
+        depth_img = cv2.erode(depth_img.reshape(cam.height, cam.width), np.ones((k, k), np.uint8),
+                              borderType=cv2.BORDER_CONSTANT, borderValue=float("inf")).ravel()
+    has = np.isfinite(depth_img)
+    z = np.where(has, depth_img.astype(np.float64), z)
+    map_x, map_y = thermal_maps(calib, z, xn, yn)
+    return map_x.reshape(cam.height, cam.width), map_y.reshape(cam.height, cam.width)
