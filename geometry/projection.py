@@ -82,3 +82,19 @@ def project_cloud(xyz: np.ndarray, T: np.ndarray, K: np.ndarray, dist: np.ndarra
     rng = np.sqrt(x * x + y * y + dz * dz)
     return Projection(front[inside].astype(np.int64), uv, z, rng, int(width), int(height),
                       int(xyz.shape[0]), n_front)
+
+
+def pixel_box(uv: np.ndarray, width: int, height: int, min_size: float = 1.0) -> np.ndarray | None:
+    """The box of projected points in the one box format (docs/formats.md#conventions), clipped to the image.
+
+    uv: (N, 2) OpenCV pixel coordinates (pixel centres at integers) -> (4,) float xyxy in continuous
+    coordinates (uv + 0.5), clipped to [0, width] x [0, height]; None when the clipped box is
+    thinner than ``min_size`` pixels. E.g. the marker's box: the pad-top outline
+    (``marker.marker_outline()``) through ``T_cam_pad`` and the camera's projector.
+    """
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2) + 0.5
+    x0, y0 = np.clip(uv.min(0), 0, [width, height])
+    x1, y1 = np.clip(uv.max(0), 0, [width, height])
+    if x1 - x0 < min_size or y1 - y0 < min_size:
+        return None
+    return np.array([x0, y0, x1, y1])

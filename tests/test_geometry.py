@@ -76,3 +76,25 @@ def test_detect_aruco_on_the_marker_seen_from_above():
         # a texel-centre coordinate is an OpenCV pixel coordinate; the printed corner is a texel edge
         assert np.abs(corners - np.c_[col, row]).max() < 1.5, mid
     assert detect_aruco(np.full((200, 200), 128, np.uint8)) == {}
+
+
+def test_marker_box_from_the_detected_pose_matches_the_ground_truth(tmp_path):
+    """detect_visual's pose, the pad outline and pixel_box give the box the simulator labels."""
+    from artuga.datasets.capture import CaptureLayout, list_frames, read_ground_truth
+    from artuga.datasets.synth.generate import SynthConfig, generate_capture
+    from artuga.fusion.marker_visual import detect_visual
+    from artuga.geometry.calibration import load_calibration
+    from artuga.geometry.projection import pixel_box
+    from artuga.geometry.se3 import apply
+
+    cap = tmp_path / "cap"
+    generate_capture(cap, SynthConfig(frames=2, seed=7, calibration=True))
+    layout = CaptureLayout(cap)
+    cam = load_calibration(layout.calibration).visual
+    truth = read_ground_truth(cap)
+    for frame in list_frames(cap)[0]:
+        fit, reason = detect_visual(cv2.imread(str(layout.visual(frame))), cam)
+        assert fit is not None, reason
+        box = pixel_box(cam.project(apply(fit.T_cam_pad, marker.marker_outline())), cam.width, cam.height)
+        assert truth[frame][1] == 1 and np.abs(box - truth[frame][0]).max() < 1.0
+    assert pixel_box(np.array([[-5.0, -5.0], [-2.0, 30.0]]), 100, 100) is None  # left of the image

@@ -30,6 +30,7 @@ from artuga.datasets.synth.render import render_lidar, render_thermal, render_vi
 from artuga.datasets.synth.rig import Rig, default_rig
 from artuga.datasets.synth.scene import Scene, project_points, sample_scene
 from artuga.geometry import marker
+from artuga.geometry.projection import pixel_box
 
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
@@ -40,21 +41,14 @@ PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWR
 
 def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
     """Visual-pixel xyxy box of the pad top (continuous pixel coordinates, docs/formats.md#conventions,
-    clipped to the image) and the
-    full projected area (px^2)."""
+    clipped to the image) and the full projected area (px^2)."""
     uv, z = project_points(scene_pose, rig, marker.marker_outline())
     if (z <= 0.05).any():
         return None
-    # OpenCV puts pixel c's centre at u = c; docs/formats.md#dataset boxes are continuous coordinates in which
-    # pixel c covers [c, c + 1), so its centre is c + 0.5.
-    uv = uv + 0.5
-    W, H = rig.visual.width, rig.visual.height
-    full = abs(cv2.contourArea(uv.astype(np.float32)))
-    x0, y0 = np.clip(uv.min(0), 0, [W, H])
-    x1, y1 = np.clip(uv.max(0), 0, [W, H])
-    if x1 - x0 < 1 or y1 - y0 < 1:
+    box = pixel_box(uv, rig.visual.width, rig.visual.height)
+    if box is None:
         return None
-    return np.array([x0, y0, x1, y1]), full
+    return box, abs(cv2.contourArea((uv + 0.5).astype(np.float32)))
 
 
 def frame_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
