@@ -43,8 +43,9 @@ SOURCE_FRAMES = 6
 
 def source_capture(root: Path) -> Path:
     """Six synth frames at 720x540 / 640x512, clouds resampled to exactly POINTS points."""
+    from artuga.datasets.clouds import read_cloud
+    from artuga.datasets.pcd import write_pcd
     from artuga.datasets.synth.generate import SynthConfig, generate_capture
-    from artuga.fusion.clouds import read_cloud, write_pcd
 
     cap = root / "source"
     generate_capture(cap, SynthConfig(frames=SOURCE_FRAMES, seed=0, visual_size=(720, 540)), workers=2)

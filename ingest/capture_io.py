@@ -1,8 +1,8 @@
 """The one place ingest touches the capture layout and its writers (a seam, easy to repoint).
 
 Paths and columns come from artuga.datasets.capture, calibration.yaml validation and
-writing from artuga.fusion.calibration, the PCD bytes from artuga.fusion.clouds. When the
-capture reader/writer and the camera model move (issue 11), only this module changes.
+writing and the camera model from artuga.geometry, the PCD bytes from artuga.datasets.pcd
+(the one PCD writer).
 """
 
 from __future__ import annotations
@@ -10,17 +10,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from artuga.datasets.capture import CALIBRATION, FRAMES, CaptureLayout, frame_name
-from artuga.fusion.calibration import Calibration, CameraModel, calibration_from_dict, load_calibration
-from artuga.fusion.clouds import pcd_bytes
+from artuga.datasets.capture import CALIBRATION, CAPTURE_INFO, FRAMES, FRAMES_COLUMNS, CaptureLayout, frame_name
+from artuga.datasets.pcd import pcd_bytes
+from artuga.geometry.calibration import Calibration, calibration_from_dict, load_calibration
+from artuga.geometry.camera import CameraModel
 
 __all__ = ["CALIBRATION", "CAPTURE_META", "FRAMES", "FRAME_COLUMNS", "LEFT_OUT", "Calibration", "CameraModel",
            "CaptureLayout", "calibration_from_dict", "frame_name", "load_calibration", "write_cloud", "write_png"]
 
 # frames.csv of an ingested capture: the documented first three columns (no simulator pose)
-FRAME_COLUMNS = ["frame", "timestamp", "altitude_m"]
+FRAME_COLUMNS = FRAMES_COLUMNS[:3]
 LEFT_OUT = "left_out.csv"  # ingest only: visual messages that did not become frames, and why
-CAPTURE_META = "capture.yaml"
+CAPTURE_META = CAPTURE_INFO
 
 
 def _png_params() -> list[int]:

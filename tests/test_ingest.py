@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from artuga.fusion.calibration import load_calibration
-from artuga.fusion.clouds import read_cloud
+from artuga.datasets.clouds import read_cloud
+from artuga.geometry.calibration import load_calibration
 from ingest_bags import LIDAR_TOPIC, THERMAL_TOPIC, VISUAL_TOPIC, BagSpec, BagTruth, write_capture_bag
 from ingest_bags import synth_capture as make_synth_capture
 

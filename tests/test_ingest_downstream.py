@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from artuga.fusion.calibration import load_calibration
-from artuga.fusion.extrinsics import transform_error
+from artuga.geometry.calibration import load_calibration
+from artuga.geometry.se3 import transform_error
 from ingest_bags import LIDAR_TOPIC, THERMAL_TOPIC, VISUAL_TOPIC, BagSpec, write_capture_bag
 from ingest_bags import synth_capture as make_synth_capture
 
@@ -68,8 +68,6 @@ def test_fuse_accepts_the_ingested_capture(cli, ingested, tmp_path):
         assert img.shape == (64, 64, 3) and img[..., 1].max() > 0 and img[..., 2].max() > 0
 
 
-@pytest.mark.xfail(reason="waits on the geometry branch (issue 11): fuse marks a capture without "
-                   "ground_truth.csv unlabelled (docs/formats.md#labels)", strict=False)
 def test_fuse_marks_the_ingested_capture_unlabelled(cli, ingested, tmp_path):
     out = tmp_path / "dataset"
     code, _, stderr = cli("fuse", "--capture", ingested, "--out", out, "--size", "64")

@@ -9,7 +9,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from artuga.fusion.clouds import read_cloud
+from artuga.datasets.clouds import read_cloud
 from ingest_bags import LIDAR_TOPIC, THERMAL_TOPIC, VISUAL_TOPIC, BagSpec, write_capture_bag
 from ingest_bags import synth_capture as make_synth_capture
 
