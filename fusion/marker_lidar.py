@@ -44,8 +44,7 @@ def _high_map(blur_m: float) -> tuple[np.ndarray, int]:
     key = round(blur_m, 4)
     if key not in _HIGH_MAPS:
         n = 512
-        tex = marker.marker_textures(n).refl[0]
-        high = (tex > 1.0).astype(np.float32)
+        high = marker.retroreflective_map(n)
         pad = n // 4  # room outside the pad (zeros)
         big = cv2.copyMakeBorder(high, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0.0)
         sigma = blur_m / (marker.PAD_SIZE / n)

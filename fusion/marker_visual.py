@@ -24,17 +24,22 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
-def aruco_detector() -> cv2.aruco.ArucoDetector:
-    """OpenCV's ArUco detector for the marker's dictionary, with sub-pixel corner refinement."""
+def aruco_detector(at_border: bool = False) -> cv2.aruco.ArucoDetector:
+    """OpenCV's ArUco detector for the marker's dictionary, with sub-pixel corner refinement.
+
+    at_border: also accept a marker touching the image border (OpenCV keeps 3 px away by default).
+    """
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     params.cornerRefinementWinSize = 4
     params.cornerRefinementMinAccuracy = 0.01
     params.cornerRefinementMaxIterations = 60
+    if at_border:
+        params.minDistanceToBorder = 0
     return cv2.aruco.ArucoDetector(marker.aruco_dictionary(), params)
 
 
-def detect_aruco(image: np.ndarray) -> dict[int, np.ndarray]:
+def detect_aruco(image: np.ndarray, at_border: bool = False) -> dict[int, np.ndarray]:
     """The ArTuga marker's ArUco ids found in a visual image: id -> (4, 2) float32 corners.
 
     image: (H, W) grey or (H, W, 3) BGR uint8. Corners are OpenCV pixel coordinates
@@ -42,10 +47,10 @@ def detect_aruco(image: np.ndarray) -> dict[int, np.ndarray]:
     matching :func:`artuga.geometry.marker.aruco_object_points`. Only ids of the marker
     (OUTER_ID, INNER_ID) are returned, each at most once. OpenCV drops a candidate nested
     in another, so when only the inner marker is found it is blanked and the outer one
-    looked for again.
+    looked for again. at_border: accept markers that touch the image border (see :func:`aruco_detector`).
     """
     grey = to_grey(image)
-    detector = aruco_detector()
+    detector = aruco_detector(at_border)
     corners, ids, _ = detector.detectMarkers(grey)
     found: dict[int, np.ndarray] = {}
     for c, i in zip(corners, [] if ids is None else ids.ravel(), strict=False):

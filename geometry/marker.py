@@ -163,6 +163,12 @@ def marker_textures(n: int = TEXTURE_PX) -> MarkerTextures:
     return MarkerTextures(**levels)
 
 
+def retroreflective_map(n: int = 512) -> np.ndarray:
+    """(n, n) float32 map of the pad top, 1 on its retro-reflective parts (white field and ring: LiDAR
+    reflectivity > 1, the high-intensity returns), 0 elsewhere; texels as :func:`pad_texel_coords`."""
+    return (marker_textures(n).refl[0] > 1.0).astype(np.float32)
+
+
 def pad_texel_coords(x: np.ndarray, y: np.ndarray, size: int, level: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Pad coordinates (m) -> texel coordinates (col, row), float32, of pyramid ``level`` of a
     texture whose level 0 is ``size`` texels square.

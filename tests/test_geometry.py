@@ -76,6 +76,11 @@ def test_detect_aruco_on_the_marker_seen_from_above():
         # a texel-centre coordinate is an OpenCV pixel coordinate; the printed corner is a texel edge
         assert np.abs(corners - np.c_[col, row]).max() < 1.5, mid
     assert detect_aruco(np.full((200, 200), 128, np.uint8)) == {}
+    # the outer marker's black border at the image's left edge: found only with at_border
+    col, _ = marker.pad_texel_coords(np.array([-marker.BIG_SIZE / 2]), np.array([0.0]), n)
+    crop = img[:, int(col[0]):]
+    assert marker.OUTER_ID not in detect_aruco(crop) and marker.OUTER_ID in detect_aruco(crop, at_border=True)
+    assert marker.retroreflective_map(64).max() == 1.0 and marker.retroreflective_map(64)[32, 32] == 1.0
 
 
 def test_marker_box_from_the_detected_pose_matches_the_ground_truth(tmp_path):
