@@ -1,0 +1,93 @@
+"""`artuga eval --model` and `artuga predict` pinned for a fixed checkpoint across refactors.
+
+An untrained tiny ViTAL from a fixed seed (deterministic initialisation) runs on a small
+fused dataset of real PNG files (tests/model_fixtures.py). The tables of ``--ablation``,
+``--weather`` and ``--disable`` and every predictions file were recorded in
+tests/golden/eval_model.json before the inference path was unified (issue 11); the
+outputs must stay the same: metrics JSON identical, predictions within 1e-6.
+Regenerate only for a deliberate change: ``python tests/test_eval_pinned.py --write``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from model_fixtures import make_fused_dataset  # noqa: E402
+
+PINNED = Path(__file__).with_name("golden") / "eval_model.json"
+RUNS = {
+    "ablation": ["--split", "all", "--ablation"],
+    "weather": ["--split", "test", "--weather", "--seed", "3"],
+    "disable": ["--split", "all", "--disable", "lidar,thermal"],
+}
+
+
+def make_model(path: Path) -> None:
+    import torch
+    from artuga.model.checkpoint import save_checkpoint
+    from artuga.model.vital import ViTAL, preset_config
+
+    torch.manual_seed(0)
+    config = preset_config("tiny", input_size=32)
+    model = ViTAL(config).eval()
+    save_checkpoint(path, {"config": config.to_dict(), "channels": ["visual", "thermal", "lidar"],
+                           "model": model.state_dict(), "epoch": 0})
+
+
+def artuga(*args: str) -> str:
+    out = subprocess.run([sys.executable, "-m", "artuga", "--quiet", *map(str, args)], check=True,
+                         capture_output=True, text=True)
+    return out.stdout
+
+
+def run_all(tmp: Path) -> dict:
+    ds = make_fused_dataset(tmp / "dataset", n=24, size=48, seed=5, splits=(0.6, 0.2))
+    make_model(tmp / "tiny.pt")
+    got: dict = {}
+    for name, extra in RUNS.items():
+        out = tmp / name
+        payload = json.loads(artuga("eval", "--model", tmp / "tiny.pt", "--data", ds, "--out", out, "--json",
+                                    "--threads", "1", "--samples", "0", "--device", "cpu", *extra))
+        payload.pop("out")
+        files = sorted(out.glob("predictions/*.csv")) or [out / "predictions.csv"]
+        got[name] = {"json": payload, "predictions": {p.name: p.read_text() for p in files}}
+    artuga("predict", "--model", tmp / "tiny.pt", "--data", ds, "--disable", "thermal", "--device", "cpu",
+           "--out", tmp / "predict.csv")
+    got["predict"] = {"json": None, "predictions": {"predict.csv": (tmp / "predict.csv").read_text()}}
+    return got
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    return run_all(tmp_path_factory.mktemp("pinned"))
+
+
+@pytest.mark.parametrize("run", [*RUNS, "predict"])
+def test_outputs_as_pinned(outputs, run):
+    pinned = json.loads(PINNED.read_text())[run]
+    got = outputs[run]
+    assert got["json"] == pinned["json"]
+    assert sorted(got["predictions"]) == sorted(pinned["predictions"])
+    cols = ["score", "xmin", "ymin", "xmax", "ymax"]
+    for name, text in pinned["predictions"].items():
+        a, b = pd.read_csv(io.StringIO(got["predictions"][name])), pd.read_csv(io.StringIO(text))
+        assert list(a["image"]) == list(b["image"]), name
+        # predictions.csv keeps 6 decimals: two runs 1e-7 apart may print 1e-6 apart
+        np.testing.assert_allclose(a[cols].to_numpy(), b[cols].to_numpy(), rtol=0, atol=1.01e-6, err_msg=name)
+
+
+if __name__ == "__main__" and "--write" in sys.argv:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        PINNED.write_text(json.dumps(run_all(Path(d)), indent=1, sort_keys=True) + "\n")
+    print("wrote", PINNED)
