@@ -1,7 +1,8 @@
 """Modality dropout: zero whole channels, as a failed sensor delivers nothing.
 
 Zero is what `artuga eval --disable` feeds the detector for a disabled
-modality, so a model trained with dropout sees the same input at test time.
+modality, so a model trained with dropout sees the same input at test time: both
+call the one rule, :func:`artuga.datasets.fused.zero_modalities`.
 """
 
 from __future__ import annotations
@@ -9,16 +10,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from artuga.augment.channels import CHANNELS, channel_index
+from artuga.augment.channels import CHANNELS
+from artuga.datasets.fused import zero_modalities
 
 
 def drop_modalities(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator | None = None,
                     drop: Sequence[str] = (), channels: Sequence[str] = CHANNELS
                     ) -> tuple[np.ndarray, np.ndarray, str]:
     """Zero the channels named in ``drop``. image ``(H, W, C)`` uint8; boxes unchanged."""
-    out = image.copy()
-    for name in drop:
-        out[..., channel_index(channels, name)] = 0
+    out = zero_modalities(image, channels, drop)
     return out, np.array(boxes, dtype=np.float64).reshape(-1, 4), f"drop({'+'.join(drop)})"
 
 

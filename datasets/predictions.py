@@ -16,11 +16,11 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
 from artuga.datasets.csvfast import is_na, read_table, to_float
+from artuga.datasets.labels import BOX_COLUMNS
 
 if TYPE_CHECKING:
     import pandas as pd
 
-BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
 PREDICTION_COLUMNS = ["image", "score", *BOX_COLUMNS]
 
 
@@ -37,6 +37,27 @@ class PredictionArrays:
 
     def subset(self, mask: np.ndarray) -> PredictionArrays:
         return PredictionArrays(self.image[mask], self.score[mask], self.boxes[mask])
+
+    @classmethod
+    def from_frame(cls, df: pd.DataFrame) -> PredictionArrays:
+        return cls(df["image"].astype(str).to_numpy(), df["score"].to_numpy(dtype=np.float64),
+                   df[BOX_COLUMNS].to_numpy(dtype=np.float64))
+
+    def frame(self) -> pd.DataFrame:
+        """The pandas view: PREDICTION_COLUMNS, image str, the rest float64."""
+        return predictions_frame(self.image, self.score, self.boxes)
+
+
+def predictions_frame(image: Iterable[str], score: np.ndarray, boxes: np.ndarray) -> pd.DataFrame:
+    """A predictions DataFrame (PREDICTION_COLUMNS): image (D,), score (D,), boxes (D, 4) xyxy pixels."""
+    import pandas as pd
+
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    df = pd.DataFrame({"image": pd.Series([str(i) for i in image], dtype=object),
+                       "score": np.asarray(score, dtype=np.float64)})
+    for j, c in enumerate(BOX_COLUMNS):
+        df[c] = b[:, j]
+    return df
 
 
 def _first(mask: np.ndarray) -> int:
@@ -94,13 +115,7 @@ def read_predictions(path: str | Path, known_images: Iterable[str] | None = None
     [0, 1], ``xmin > xmax`` or ``ymin > ymax``, and (with ``known_images``) an
     image the labels do not list. A file with only the header holds zero predictions.
     """
-    import pandas as pd
-
-    a = read_prediction_arrays(path, known_images)
-    df = pd.DataFrame({"image": a.image.astype(object), "score": a.score})
-    for j, c in enumerate(BOX_COLUMNS):
-        df[c] = a.boxes[:, j]
-    return df
+    return read_prediction_arrays(path, known_images).frame()
 
 
 def write_predictions(path: str | Path, df: pd.DataFrame) -> None:

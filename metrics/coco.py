@@ -28,22 +28,19 @@ Python loops, and without depending on pycocotools. Every rule is kept:
   annotations sharing an ``id`` all resolve to the last one in the file
   (``COCO.anns`` is a dict keyed by id).
 
-The greedy matching is vectorized over all images, categories, area ranges and
-IoU thresholds at once by walking detection ranks (the k-th best detection of
-every image/category is matched in one numpy step), so the cost is
-O(max detections per image) numpy calls instead of one Python loop per image.
+The greedy matching (artuga.metrics.coco_match) is vectorized over all images,
+categories, area ranges and IoU thresholds at once by walking detection ranks (the
+k-th best detection of every image/category is matched in one numpy step), so the
+cost is O(max detections per image) numpy calls instead of one Python loop per image.
+The COCO JSON files are read by artuga.metrics.coco_files.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
-from artuga.core.errors import DataError
-from artuga.metrics.boxes import coco_pair_iou
+from artuga.metrics.coco_match import greedy_match
 
 STAT_KEYS = ["AP", "AP50", "AP75", "APs", "APm", "APl", "AR1", "AR10", "AR100", "ARs", "ARm", "ARl"]
 AREA_LABELS = ["all", "small", "medium", "large"]
@@ -114,111 +111,6 @@ class CocoResult:
 
     def stats_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in zip(STAT_KEYS, self.stats, strict=True)}
-
-
-# --------------------------------------------------------------------------- matching
-
-
-@dataclass
-class _Matching:
-    """Per-detection results of the greedy matching.
-
-    keep: (D',) indices of kept detections (rank < maxDets[-1]) in group/rank order;
-    rank: (D',) rank within its image/category; match: (T, A, D') matched GT index or -1.
-    """
-
-    keep: np.ndarray
-    rank: np.ndarray
-    match: np.ndarray
-
-
-def greedy_match(
-    gt_group: np.ndarray,
-    gt_bbox: np.ndarray,
-    gt_ignore: np.ndarray,
-    gt_crowd: np.ndarray,
-    dt_group: np.ndarray,
-    dt_bbox: np.ndarray,
-    dt_score: np.ndarray,
-    iou_thrs: np.ndarray,
-    max_det: int | None,
-) -> _Matching:
-    """COCO's greedy matching, vectorized over groups, area ranges and thresholds.
-
-    gt_group: (G,) int group key (image x category) of each GT; gt_bbox: (G, 4) xywh;
-    gt_ignore: (A, G) bool ignore flag per area range; gt_crowd: (G,) bool;
-    dt_group: (D,) int; dt_bbox: (D, 4) xywh; dt_score: (D,) float;
-    iou_thrs: (T,); max_det: keep the best ``max_det`` detections per group (None: all).
-    """
-    n_gt = len(gt_group)
-    a_count = gt_ignore.shape[0]
-    t_count = len(iou_thrs)
-    # Detections: stable sort by (group, -score): ties keep file order (pycocotools' mergesort).
-    order = np.lexsort((-dt_score, dt_group)) if len(dt_group) else np.zeros(0, dtype=np.int64)
-    g_sorted = dt_group[order]
-    starts = np.flatnonzero(np.r_[True, g_sorted[1:] != g_sorted[:-1]]) if len(order) else np.zeros(0, int)
-    group_start = np.repeat(starts, np.diff(np.r_[starts, len(order)]))
-    rank = np.arange(len(order)) - group_start
-    if max_det is not None:
-        sel = rank < max_det
-        order, rank, g_sorted = order[sel], rank[sel], g_sorted[sel]
-    n_dt = len(order)
-    match = np.full((t_count, a_count, n_dt), -1, dtype=np.int64)
-    if n_dt == 0 or n_gt == 0:
-        return _Matching(order, rank, match)
-
-    # GTs grouped (stable: file order within a group).
-    gorder = np.argsort(gt_group, kind="stable")
-    gg = gt_group[gorder]
-    gs = np.searchsorted(gg, g_sorted, side="left")
-    ge = np.searchsorted(gg, g_sorted, side="right")
-    npair = ge - gs
-    total = int(npair.sum())
-    if total == 0:
-        return _Matching(order, rank, match)
-    # All (detection, GT) pairs of the same group, detection-major.
-    pair_dt = np.repeat(np.arange(n_dt), npair)
-    pair_off = np.arange(total) - np.repeat(np.cumsum(npair) - npair, npair)
-    pair_gpos = np.repeat(gs, npair) + pair_off  # position in gorder
-    pair_g = gorder[pair_gpos]  # GT index
-    iou = coco_pair_iou(dt_bbox[order[pair_dt]], gt_bbox[pair_g], gt_crowd[pair_g])
-    # Lexicographic key (non-ignored, IoU, later GT) packed in one int64.
-    uniq, iou_rank = np.unique(iou, return_inverse=True)
-    gbase = int(npair.max())
-    ibase = (len(uniq) + 1) * gbase
-    base = iou_rank.astype(np.int64) * gbase + pair_off
-    # Process ranks in order; pairs of one rank are contiguous after a stable sort.
-    pr = rank[pair_dt]
-    porder = np.argsort(pr, kind="stable")
-    pr_sorted = pr[porder]
-    bounds = np.searchsorted(pr_sorted, np.arange(int(pr_sorted[-1]) + 2), side="left")
-    matched = np.zeros((t_count, a_count, n_gt), dtype=bool)
-    thr = np.asarray(iou_thrs, dtype=np.float64)
-    thr_eff = np.minimum(thr, 1 - 1e-10)[:, None, None]
-    for r in range(len(bounds) - 1):
-        lo, hi = bounds[r], bounds[r + 1]
-        if lo == hi:
-            continue
-        p = porder[lo:hi]
-        g = pair_g[p]
-        d = pair_dt[p]
-        eligible = ~matched[:, :, g] | gt_crowd[g]  # (T, A, P)
-        valid = eligible & (iou[p] >= thr_eff)
-        key = base[p][None, None, :] + (~gt_ignore[:, g]).astype(np.int64)[None, :, :] * ibase
-        key = np.where(valid, key, -1)
-        seg = np.flatnonzero(np.r_[True, d[1:] != d[:-1]])
-        best = np.maximum.reduceat(key, seg, axis=2)  # (T, A, n)
-        dts = d[seg]
-        hit = best >= 0
-        gidx = gorder[gs[dts][None, None, :] + np.where(hit, best % gbase, 0)]
-        gidx = np.where(hit, gidx, -1)
-        match[:, :, dts] = gidx
-        ti, ai, ni = np.nonzero(hit)
-        matched[ti, ai, gidx[ti, ai, ni]] = True
-    return _Matching(order, rank, match)
-
-
-# ------------------------------------------------------------------------- evaluation
 
 
 def _area_out(area: np.ndarray, area_rng: list[tuple[float, float]]) -> np.ndarray:
@@ -382,155 +274,3 @@ def single_class_ap(
     """
     return ap_from_precision(single_class_precision(gt_image, gt_xywh, dt_image, dt_xywh, dt_score, n_images,
                                                     max_det))
-
-
-# ----------------------------------------------------------------------------- files
-
-
-def _load_json(path: Path) -> Any:
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except FileNotFoundError as exc:
-        raise DataError("file not found", path) from exc
-    except json.JSONDecodeError as exc:
-        raise DataError(f"not valid JSON ({exc.msg} at line {exc.lineno})", path) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read ({exc})", path) from exc
-
-
-def _ids(values: list[Any], what: str, path: Path) -> np.ndarray:
-    arr = np.asarray(values)
-    if arr.dtype == object or arr.ndim != 1:
-        raise DataError(f"{what} ids must all be integers (or all strings)", path)
-    if arr.dtype.kind == "f":
-        if not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr)):
-            raise DataError(f"{what} ids must be integers", path)
-        arr = arr.astype(np.int64)
-    return arr
-
-
-def _boxes(rows: list[Any], path: Path, what: str) -> np.ndarray:
-    try:
-        b = np.array(rows, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{what}: every bbox must be a list of 4 numbers [x, y, w, h]", path) from exc
-    if b.size == 0:
-        return b.reshape(0, 4)
-    if b.ndim != 2 or b.shape[1] != 4:
-        raise DataError(f"{what}: every bbox must be a list of 4 numbers [x, y, w, h]", path)
-    bad = ~np.isfinite(b).all(axis=1)
-    if bad.any():
-        raise DataError(f"{what} {int(np.flatnonzero(bad)[0])}: bbox has a NaN or infinite value", path)
-    return b
-
-
-def load_coco_gt(path: str | Path) -> CocoGroundTruth:
-    """Read a COCO ground-truth JSON (``images``, ``categories``, ``annotations``).
-
-    ``area`` is required on each annotation (COCO takes it from there); ``iscrowd``
-    defaults to 0 and ``id`` to the 1-based position when absent.
-    """
-    path = Path(path)
-    data = _load_json(path)
-    if not isinstance(data, dict) or "images" not in data or "annotations" not in data:
-        raise DataError("not a COCO ground-truth file (needs 'images' and 'annotations')", path)
-    try:
-        img_ids_all = _ids([im["id"] for im in data["images"]], "image", path)
-        cats = data.get("categories", [])
-        cat_ids_all = _ids([c["id"] for c in cats], "category", path)
-    except (KeyError, TypeError) as exc:
-        raise DataError("every image and category needs an 'id'", path) from exc
-    anns = data["annotations"]
-    if not isinstance(anns, list):
-        raise DataError("'annotations' must be a list", path)
-    image_ids = np.unique(img_ids_all)
-    cat_ids = np.unique(cat_ids_all)
-    n = len(anns)
-    try:
-        a_img = _ids([a["image_id"] for a in anns], "annotation image", path) if n else np.zeros(0, int)
-        a_cat = _ids([a["category_id"] for a in anns], "annotation category", path) if n else np.zeros(0, int)
-        a_area = np.array([a["area"] for a in anns], dtype=np.float64)
-        a_crowd = np.array([bool(a.get("iscrowd", 0)) for a in anns], dtype=bool)
-        a_id = np.array([a.get("id", i + 1) for i, a in enumerate(anns)])
-        a_box = _boxes([a["bbox"] for a in anns], path, "annotation")
-    except KeyError as exc:
-        raise DataError(f"every annotation needs {exc.args[0]!r}", path) from exc
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"malformed annotation ({exc})", path) from exc
-    a_id_f = a_id.astype(np.float64) if a_id.dtype.kind in "iuf" else np.ones(n)
-    # pycocotools order: images in id order, then file order.
-    ii = _index_of(image_ids, a_img)
-    ci = _index_of(cat_ids, a_cat)
-    sel = np.flatnonzero((ii >= 0) & (ci >= 0))
-    sel = sel[np.argsort(ii[sel], kind="stable")]
-    # COCO.anns is keyed by id: annotations sharing an id all resolve to the last one.
-    if n:
-        _, inv = np.unique(a_id, return_inverse=True)
-        last = np.zeros(inv.max() + 1, dtype=np.int64)
-        last[inv] = np.arange(n)  # later rows overwrite earlier ones
-        src = last[inv[sel]]
-        src = src[(ii[src] >= 0) & (ci[src] >= 0)]
-    else:
-        src = sel
-    return CocoGroundTruth(image_ids=image_ids, cat_ids=cat_ids, image=ii[src], cat=ci[src], bbox=a_box[src],
-                           area=a_area[src], iscrowd=a_crowd[src], ann_id=a_id_f[src])
-
-
-def _index_of(sorted_ids: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Index of each value in ``sorted_ids``, -1 when absent."""
-    if len(values) == 0:
-        return np.zeros(0, dtype=np.int64)
-    if len(sorted_ids) == 0:
-        return np.full(len(values), -1, dtype=np.int64)
-    try:
-        pos = np.searchsorted(sorted_ids, values)
-    except TypeError:
-        return np.full(len(values), -1, dtype=np.int64)
-    pos_c = np.minimum(pos, len(sorted_ids) - 1)
-    return np.where(sorted_ids[pos_c] == values, pos_c, -1).astype(np.int64)
-
-
-def load_coco_dt(path: str | Path, gt: CocoGroundTruth) -> CocoDetections:
-    """Read a COCO results JSON (a list of ``image_id, category_id, bbox, score``).
-
-    A detection on an image the ground truth does not list is an error (pycocotools
-    asserts); detections of categories the ground truth does not list are dropped.
-    """
-    path = Path(path)
-    data = _load_json(path)
-    if isinstance(data, dict) and "annotations" in data:
-        data = data["annotations"]
-    if not isinstance(data, list):
-        raise DataError("a COCO results file is a JSON list of detections", path)
-    if len(data) == 0:
-        z = np.zeros(0, dtype=np.int64)
-        return CocoDetections(z, z, np.zeros((0, 4)), np.zeros(0))
-    try:
-        img = _ids([d["image_id"] for d in data], "detection image", path)
-        cat = _ids([d["category_id"] for d in data], "detection category", path)
-        score = np.array([d["score"] for d in data], dtype=np.float64)
-        box = _boxes([d["bbox"] for d in data], path, "detection")
-    except KeyError as exc:
-        raise DataError(f"every detection needs {exc.args[0]!r} (only bbox results are supported)",
-                        path) from exc
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"malformed detection ({exc})", path) from exc
-    bad = ~np.isfinite(score)
-    if bad.any():
-        raise DataError(f"detection {int(np.flatnonzero(bad)[0])}: score is not a finite number", path)
-    ii = _index_of(gt.image_ids, img)
-    if (ii < 0).any():
-        i = int(np.flatnonzero(ii < 0)[0])
-        raise DataError(f"detection {i}: image_id {img[i].item()!r} is not in the ground truth's images", path)
-    ci = _index_of(gt.cat_ids, cat)
-    keep = np.flatnonzero(ci >= 0)
-    keep = keep[np.argsort(ii[keep], kind="stable")]
-    return CocoDetections(image=ii[keep], cat=ci[keep], bbox=box[keep], score=score[keep])
-
-
-def evaluate_coco_files(gt_path: str | Path, dt_path: str | Path) -> dict[str, float]:
-    """The 12 COCOeval bbox stats of two COCO files, keyed by STAT_KEYS."""
-    gt = load_coco_gt(gt_path)
-    dt = load_coco_dt(dt_path, gt)
-    return evaluate_coco(gt, dt).stats_dict()

@@ -14,7 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from artuga.metrics.coco import _recall_thresholds, greedy_match, single_class_precision
+from artuga.metrics.coco import _recall_thresholds, single_class_precision
+from artuga.metrics.coco_match import greedy_match
 from artuga.metrics.detection import Prepared
 
 

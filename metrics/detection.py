@@ -31,13 +31,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from artuga.core.errors import DataError
+from artuga.datasets.labels import BOX_COLUMNS
 from artuga.metrics.boxes import coco_pair_iou, xyxy_to_xywh
-from artuga.metrics.coco import greedy_match, single_class_ap
+from artuga.metrics.coco import single_class_ap
+from artuga.metrics.coco_match import greedy_match
 
 if TYPE_CHECKING:
     import pandas as pd
 
-BOX_COLUMNS = ["xmin", "ymin", "xmax", "ymax"]
 #: Keys docs/metrics.md fixes for ``artuga eval --json`` (evaluate() returns more).
 EVAL_JSON_KEYS = ["n_images", "n_positive", "tpr", "tnr", "recall", "precision", "f1", "ap50", "ap50_95",
              "acc_obj", "acc_box"]

@@ -15,9 +15,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from artuga.datasets.fused import CHANNELS
 from artuga.metrics.tables import PAPER_COLUMNS, format_value
 
-MODALITIES = ("visual", "thermal", "lidar")
+#: The paper's modalities (the dataset channels).
+MODALITIES = CHANNELS
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 from artuga.core.io import atomic_path
-from artuga.metrics.curves import ConfidenceCurves
+from artuga.metrics.curves import ConfidenceCurves, confidence_curves, pr_curve
+from artuga.metrics.detection import Prepared
 
 
 def _figure():  # -> (pyplot module, Figure, Axes)
@@ -49,6 +50,14 @@ def plot_f1_curves(curves: Sequence[tuple[str, ConfidenceCurves]], path: str | P
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower left")
     return _save(plt, fig, path)
+
+
+def write_curves(conditions: Sequence[tuple[str, Prepared]], folder: str | Path, iou: float = 0.5) -> list[Path]:
+    """PR and F1-confidence curves of ``(label, Prepared)`` conditions -> folder/{pr_curve,f1_confidence}.png."""
+    folder = Path(folder)
+    prs = [(label, *pr_curve(prep)) for label, prep in conditions]
+    f1s = [(label, confidence_curves(prep, iou=iou)) for label, prep in conditions]
+    return [plot_pr_curves(prs, folder / "pr_curve.png"), plot_f1_curves(f1s, folder / "f1_confidence.png")]
 
 
 def _save(plt, fig, path: str | Path) -> Path:

@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 from artuga.core.io import atomic_path
+from artuga.datasets.fused import CHANNELS
 from artuga.metrics.boxes import coco_pair_iou, xyxy_to_xywh
 
-#: Display order of the composite: R, G, B.
-COMPOSITE = ("visual", "thermal", "lidar")
+#: Display order of the composite: R, G, B = visual, thermal, LiDAR (the default channel order).
+COMPOSITE = CHANNELS
 
 
 @dataclass

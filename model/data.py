@@ -1,10 +1,13 @@
-"""A torch Dataset over a fused dataset folder (docs/formats.md#dataset).
+"""The images of a fused dataset (docs/formats.md#dataset) for training and inference.
 
-Each item is ``(image, objectness, box, index)``: image (3, S, S) float32 in [0, 1] resized
-to the model input size S (cv2 INTER_AREA), channel i = dataset.yaml's channel i (or
-reordered to ``channels`` when given); objectness float 0/1; box (4,) normalized xyxy
-(pixels / (W, H) of the dataset image, so resizing does not change it; zeros for negatives).
-Images are decoded once and kept as uint8 in memory (6890 images at 96x96 take 190 MB).
+:func:`load_images` decodes images at dataset resolution, ``(N, H, W, 3)`` uint8 in
+dataset.yaml channel order (what predict and eval feed the one inference path).
+:class:`FusedDataset` is the torch Dataset of training: each item is ``(image, objectness,
+box, index)``: image (3, S, S) float32 in [0, 1], preprocessed by
+``artuga.model.inference.preprocess`` (the resize and channel order every inference uses);
+objectness float 0/1; box (4,) normalized xyxy (pixels / (W, H) of the dataset image, so
+resizing does not change it; zeros for negatives). Images are decoded once and kept as
+uint8 in memory (6890 images at 96x96 take 190 MB).
 """
 
 from __future__ import annotations
@@ -17,14 +20,9 @@ import numpy as np
 import pandas as pd
 import torch
 from artuga.core.errors import DataError
-from artuga.datasets.fused import (
-    BOX_COLUMNS,
-    LABELS,
-    DatasetInfo,
-    read_dataset_info,
-    read_labels,
-    resolve_image,
-)
+from artuga.datasets.fused import DatasetInfo, read_dataset_info
+from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, refuse_unlabelled, resolve_image
+from artuga.model.inference import channel_order, preprocess
 from torch.utils.data import Dataset
 
 
@@ -44,16 +42,19 @@ def load_image(path: Path, expect_wh: tuple[int, int] | None) -> np.ndarray:
     return img
 
 
-def channel_permutation(have: Sequence[str], want: Sequence[str] | None, where: Path) -> list[int]:
-    """Indices that reorder channels ``have`` into ``want`` (identity when want is None)."""
-    if want is None or list(want) == list(have):
-        return [0, 1, 2]
-    if sorted(want) != sorted(have):
-        raise DataError(f"channels {list(have)} do not match the model's {list(want)}", where)
-    return [list(have).index(c) for c in want]
+def load_images(root: Path, names: Sequence[str], size: tuple[int, int], labels_path: Path | None = None,
+                first_row: int = 2) -> np.ndarray:
+    """Images ``names`` (relative to ``root``) -> (N, H, W, 3) uint8; errors name the image (or the
+    labels.csv row ``first_row + i`` for a path that leaves the folder)."""
+    w, h = size
+    out = np.empty((len(names), h, w, 3), dtype=np.uint8)
+    for i, rel in enumerate(names):
+        out[i] = load_image(resolve_image(root, rel, labels_path, first_row + i), (w, h))
+    return out
 
 
 def select_split(df: pd.DataFrame, split: str | Sequence[str] | None) -> pd.DataFrame:
+    """The rows of one split, of several, or (None or 'all') every row; index 0..N-1."""
     if split is None or split == "all":
         return df.reset_index(drop=True)
     splits = [split] if isinstance(split, str) else list(split)
@@ -71,16 +72,14 @@ class FusedDataset(Dataset):
         all_labels = labels if labels is not None else read_labels(self.root / LABELS, self.root)
         self.labels = select_split(all_labels, split)
         self.input_size = int(input_size)
-        perm = channel_permutation(self.info.channels, channels, self.root / "dataset.yaml")
+        where = self.root / "dataset.yaml"
+        channel_order(self.info.channels, channels, where)  # a mismatch fails before any image is read
         w, h = self.info.image_size
-        n = len(self.labels)
         s = self.input_size
-        self.images = np.empty((n, 3, s, s), dtype=np.uint8)
+        self.images = np.empty((len(self.labels), 3, s, s), dtype=np.uint8)
         for i, rel in enumerate(self.labels["image"]):
             img = load_image(resolve_image(self.root, rel), (w, h))
-            if (w, h) != (s, s):
-                img = cv2.resize(img, (s, s), interpolation=cv2.INTER_AREA if w > s else cv2.INTER_LINEAR)
-            self.images[i] = img.transpose(2, 0, 1)[perm]
+            self.images[i] = preprocess(img, s, self.info.channels, channels, where=where)[0]
         self.objectness = self.labels["objectness"].to_numpy(dtype=np.float32)
         boxes = self.labels[BOX_COLUMNS].to_numpy(dtype=np.float64) / np.array([w, h, w, h], dtype=np.float64)
         self.boxes = np.nan_to_num(boxes, nan=0.0).astype(np.float32)
@@ -99,6 +98,7 @@ def check_training_data(root: str | Path) -> tuple[DatasetInfo, pd.DataFrame]:
     info = read_dataset_info(root)
     labels_path = root / LABELS
     labels = read_labels(labels_path, root)
+    refuse_unlabelled(labels["objectness"].to_numpy(), labels_path, "training")
     train = labels[labels["split"] == "train"]
     val = labels[labels["split"] == "val"]
     if len(train) == 0:

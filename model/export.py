@@ -18,6 +18,7 @@ from typing import Any
 import torch
 from artuga.core.errors import OutputError
 from artuga.core.io import atomic_path
+from artuga.datasets.fused import CHANNELS
 from artuga.model.checkpoint import model_from_checkpoint
 from artuga.model.vital import ViTALInference
 
@@ -42,7 +43,7 @@ def export_onnx(model_path: str | Path, onnx_path: str | Path, opset: int = OPSE
                           opset_version=opset, dynamo=False)
         proto = onnx.load(str(tmp))
         meta = {"artuga.config": json.dumps(ckpt["config"]),
-                "artuga.channels": json.dumps(list(ckpt.get("channels", ["visual", "thermal", "lidar"]))),
+                "artuga.channels": json.dumps(list(ckpt.get("channels", CHANNELS))),
                 "artuga.format": "artuga.vital.onnx/1"}
         for k, v in meta.items():
             entry = proto.metadata_props.add()

@@ -13,7 +13,7 @@
 Box parameterization: the box head's 4 outputs go through a sigmoid and are read as
 (cx, cy, w, h) in [0, 1] of the input size; :func:`ViTAL.forward` returns them as
 normalized xyxy (xmin = cx - w/2, ...), which may leave [0, 1] slightly; predictions are
-clipped to the image by :func:`decode`. Objectness is a logit (sigmoid -> score).
+clipped to the image by ``artuga.model.inference.Detections``. Objectness is a logit (sigmoid -> score).
 """
 
 from __future__ import annotations
@@ -213,12 +213,6 @@ class ViTALInference(nn.Module):
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         obj, box = self.model(x)
         return torch.sigmoid(obj), box.clamp(0.0, 1.0)
-
-
-def decode(obj_logit: Tensor, box: Tensor, width: float, height: float) -> tuple[Tensor, Tensor]:
-    """Model outputs -> (score (N,), xyxy pixels (N, 4) clipped to a width x height image)."""
-    scale = torch.tensor([width, height, width, height], dtype=box.dtype, device=box.device)
-    return torch.sigmoid(obj_logit), box.clamp(0.0, 1.0) * scale
 
 
 def count_parameters(model: nn.Module) -> int:

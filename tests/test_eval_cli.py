@@ -205,56 +205,89 @@ def test_help_has_examples(cli):
     assert code == 0 and "Examples" in out and "--coco-gt" in out
 
 
-# ------------------------------------------------- pandas-free readers agree with the pandas ones
+# ------------------------------------------------- the one labels.csv validator and its pandas view
 
+# (body, None for a valid file or the message after "labels.csv: "); the messages are those of the two
+# readers this one validator replaced, recorded before they were merged (issue 11)
 LABEL_CASES = [
-    LABELS,
-    "image,xmin,ymin,xmax,ymax,objectness\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\n\nb.png,NaN,,,,0\n",
-    "image,xmin,ymin,xmax,ymax,objectness,source,ops\na.png,1,2,3,4,1,x/0001.png,hflip\nb.png,,,,,0,,\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,abc,2,3,4,1\n",
-    'image,xmin,ymin,xmax,ymax,objectness\n"a,1.png",1,2,3,4,1\n"b.png",NA,null,,N/A,0\n',
-    "image,xmin,ymin,xmax,ymax,objectness\na.png, ,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,inf,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1,extra\n",
-    "image,xmin,ymin,xmax,ymax,objectness\r\na.png,1,2,3,4,1\r\nNA,,,,,0\r\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,2\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,5,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,0\n",
-    "image,xmin,ymin,xmax,ymax,objectness\n,1,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\na.png,1,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\n../a.png,1,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness\n/abs/a.png,1,2,3,4,1\n",
-    "image,xmin,ymin,xmax,ymax,objectness,split\na.png,1,2,3,4,1,holdout\n",
-    "image,xmin,ymin,xmax,objectness\na.png,1,2,3,1\n",
-    "",
+    (LABELS, None),
+    ("image,xmin,ymin,xmax,ymax,objectness\n", None),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\n\nb.png,NaN,,,,0\n", None),
+    ("image,xmin,ymin,xmax,ymax,objectness,source,ops\na.png,1,2,3,4,1,x/0001.png,hflip\nb.png,,,,,0,,\n", None),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,abc,2,3,4,1\n", "row 2: xmin is not a number ('abc')"),
+    ('image,xmin,ymin,xmax,ymax,objectness\n"a,1.png",1,2,3,4,1\n"b.png",NA,null,,N/A,0\n', None),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png, ,2,3,4,1\n", "row 2: xmin is not a number (' ')"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,inf,4,1\n",
+     "row 2: a positive needs a finite box with xmin <= xmax and ymin <= ymax"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1,extra\n",
+     "cannot parse CSV (row 2 has 7 fields, the header 6)"),
+    ("image,xmin,ymin,xmax,ymax,objectness\r\na.png,1,2,3,4,1\r\nNA,,,,,0\r\n", "row 3: image is empty"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,2\n", "row 2: objectness must be 0 or 1"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,5,2,3,4,1\n",
+     "row 3: a positive needs a finite box with xmin <= xmax and ymin <= ymax"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,4,1\n",
+     "row 3: a positive needs a finite box with xmin <= xmax and ymin <= ymax"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,0\n",
+     "row 2: a negative (objectness 0) must have empty box cells"),
+    ("image,xmin,ymin,xmax,ymax,objectness\n,1,2,3,4,1\n", "row 2: image is empty"),
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\na.png,1,2,3,4,1\n", "row 3: image 'a.png' is listed twice"),
+    ("image,xmin,ymin,xmax,ymax,objectness\n../a.png,1,2,3,4,1\n",
+     "row 2: image path '../a.png' leaves the dataset folder"),
+    ("image,xmin,ymin,xmax,ymax,objectness\n/abs/a.png,1,2,3,4,1\n",
+     "row 2: image path '/abs/a.png' leaves the dataset folder"),
+    ("image,xmin,ymin,xmax,ymax,objectness,split\na.png,1,2,3,4,1,holdout\n",
+     "row 2: split must be train, val or test, got 'holdout'"),
+    ("image,xmin,ymin,xmax,objectness\na.png,1,2,3,1\n",
+     "missing columns ['ymax'] (need image,xmin,ymin,xmax,ymax,objectness)"),
+    ("", "file is empty"),
+    # an unlabelled image: empty objectness and empty box cells (docs/formats.md#labels)
+    ("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,,\n", None),
+    ("image,xmin,ymin,xmax,ymax,objectness\nb.png,1,2,3,4,\n",
+     "row 2: objectness is empty (an unlabelled image) but the box is not; give objectness 1 for a positive"),
 ]
 
 
-@pytest.mark.parametrize("body", LABEL_CASES)
-def test_label_arrays_match_read_labels(tmp_path, body):
+@pytest.mark.parametrize(("body", "message"), LABEL_CASES)
+def test_labels_validator_and_its_pandas_view(tmp_path, body, message):
     from artuga.core.errors import DataError
-    from artuga.datasets.fused import read_labels
-    from artuga.datasets.labels_arrays import read_label_arrays
+    from artuga.datasets.labels import UNLABELLED, read_label_arrays, read_labels
 
     path = tmp_path / "labels.csv"
     path.write_text(body)
-    try:
-        ref = read_labels(path)
-    except DataError as exc:
-        with pytest.raises(DataError) as ours:
-            read_label_arrays(path)
-        if ",extra" in body:  # pandas reads the extra cell as an index column; ours names the row
-            assert "row 2 has 7 fields" in str(ours.value)
-        else:
-            assert str(ours.value) == str(exc)
+    if message is not None:
+        for reader in (read_label_arrays, read_labels):
+            with pytest.raises(DataError) as exc:
+                reader(path)
+            assert str(exc.value) == f"{path}: {message}"
         return
     arr = read_label_arrays(path)
+    ref = read_labels(path)
     assert arr.image.tolist() == ref["image"].tolist()
     np.testing.assert_array_equal(arr.boxes, ref[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=float))
     assert arr.objectness.tolist() == ref["objectness"].tolist()
     assert arr.split.tolist() == ref["split"].tolist()
+    assert ref["objectness"].dtype == np.int64 and ref["xmin"].dtype == np.float64
+    assert list(ref.columns[:6]) == ["image", "xmin", "ymin", "xmax", "ymax", "objectness"]
+    assert ref.columns[-1] == "split" or "split" in body.splitlines()[0]
+    if "source" in ref.columns:  # other columns are strings, NaN where empty
+        assert ref["source"].tolist()[0] == "x/0001.png" and ref["source"].isna().tolist()[1]
+    assert arr.unlabelled.tolist() == [o == UNLABELLED for o in ref["objectness"]]
+
+
+def test_unlabelled_rows_round_trip_and_are_refused(cli, tmp_path):
+    from artuga.datasets.labels import UNLABELLED, read_labels, write_labels
+
+    path = tmp_path / "labels.csv"
+    path.write_text("image,xmin,ymin,xmax,ymax,objectness\na.png,1,2,3,4,1\nb.png,,,,,\nc.png,,,,,0\n")
+    df = read_labels(path)
+    assert df["objectness"].tolist() == [1, UNLABELLED, 0]
+    write_labels(tmp_path / "again.csv", df)
+    assert (tmp_path / "again.csv").read_text().splitlines()[1:] == [
+        "a.png,1.0000,2.0000,3.0000,4.0000,1,train", "b.png,,,,,,train", "c.png,,,,,0,train"]
+    (tmp_path / "p.csv").write_text("image,score,xmin,ymin,xmax,ymax\na.png,0.9,1,2,3,4\n")
+    code, out, err = cli("eval", "--labels", path, "--predictions", tmp_path / "p.csv")
+    one_line_error(code, out, err, expected_code=1)
+    assert "1 unlabelled image" in err and "artuga annotate" in err and "labels.csv" in err
 
 
 def test_read_predictions_dataframe(tmp_path):

@@ -17,9 +17,10 @@ import pandas as pd
 import pytest
 import torch
 import yaml
-from artuga.commands.eval_model import RUN_FILE
 from artuga.metrics import EVAL_JSON_KEYS
-from artuga.metrics.model_eval import Condition, ModelRunner, condition_images, load_split, run_condition
+from artuga.model.evaluation import RUN_FILE
+from artuga.model.evaluation.conditions import Condition, condition_images, load_split, run_condition
+from artuga.model.inference import Detector
 from artuga.metrics.paper import ABLATION, WEATHER
 from artuga.model.train import TrainOptions, train
 from model_fixtures import make_fused_dataset
@@ -196,10 +197,11 @@ def test_weather_images_are_seeded(trained):
     assert (dark[..., 2] == 0).all()  # weather first, then the failed sensor reads zero
     assert np.array_equal(dark[..., 1], ev.images[..., 1])  # brightness leaves thermal alone
     # predictions do not depend on how the rows are chunked, nor (beyond float rounding) batched
-    runner = ModelRunner(ckpt, device="cpu", batch=2)
-    whole = run_condition(runner, ev, fog, seed=0, index=1)
-    pd.testing.assert_frame_equal(whole, run_condition(runner, ev, fog, seed=0, index=1, chunk=4), check_exact=True)
-    batched = run_condition(ModelRunner(ckpt, device="cpu"), ev, fog, seed=0, index=1)
+    detector = Detector.load(ckpt, device="cpu", batch=2)
+    whole = run_condition(detector, ev, fog, seed=0, index=1).frame()
+    pd.testing.assert_frame_equal(whole, run_condition(detector, ev, fog, seed=0, index=1, chunk=4).frame(),
+                                  check_exact=True)
+    batched = run_condition(Detector.load(ckpt, device="cpu"), ev, fog, seed=0, index=1).frame()
     pd.testing.assert_frame_equal(whole, batched, atol=1e-4, rtol=0)
 
 

@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 from artuga.core.errors import DataError
 from artuga.metrics import evaluate
-from artuga.metrics.coco import STAT_KEYS, evaluate_coco_files, load_coco_dt, load_coco_gt
+from artuga.metrics.coco import STAT_KEYS
+from artuga.metrics.coco_files import evaluate_coco_files, load_coco_dt, load_coco_gt
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

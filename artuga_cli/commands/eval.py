@@ -1,32 +1,27 @@
-"""`artuga eval`: detection metrics (docs/metrics.md) and COCO bbox evaluation.
+"""`artuga eval`: detection metrics (docs/metrics.md), COCO bbox evaluation, and model evaluation.
 
-Extension points for the model-driven modes (``--model``, ``--disable``,
-``--ablation``, ``--weather``): run the model once per condition into a
-predictions DataFrame (docs/formats.md#predictions columns: image, score, xmin, ymin, xmax, ymax), then
+Three modes, each a call into the library and a rendering of what it returns:
 
-- ``metrics_row(labels_df, predictions_df, EvalSettings(...), condition="LiDAR+Thermal")``
-  -> one row dict (``condition`` first, then the documented JSON keys and more);
-- ``show_rows(rows, title)`` prints the paper-layout table on stderr;
-- ``artuga.metrics.tables.write_tables(rows, stem)`` writes stem.csv/.md/.json;
-- ``write_plots([(condition, Prepared.from_frames(labels_df, predictions_df)), ...], folder, iou)``
-  overlays the conditions' PR and F1-confidence curves;
-- ``emit_json({"rows": json_safe(rows)})`` for ``--json``.
+- ``--labels/--predictions``: ``artuga.metrics.rows.evaluate_csv`` (plus altitude bands);
+- ``--coco-gt/--coco-dt``: ``artuga.metrics.coco_files.evaluate_coco_files``;
+- ``--model/--data/--disable/--ablation/--weather``: ``artuga.model.evaluation.evaluate_model``
+  (docs/eval.md), which also writes the output folder.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
-from artuga.core.console import emit_json, err_console
-from artuga.core.errors import DataError, UsageError
+from artuga.core.console import emit_json, err_console, info
+from artuga.core.errors import UsageError
+from artuga.metrics.settings import EvalSettings
+from artuga.model.options import ModelEvalOptions
 
 if TYPE_CHECKING:
-    import pandas as pd
-    from artuga.datasets.labels_arrays import LabelArrays
-    from artuga.datasets.predictions import PredictionArrays
+    from artuga.model.evaluation import ModelEval
+
 
 EXAMPLES = """
 Examples:
@@ -75,37 +70,6 @@ COCO_DESCRIPTIONS = [
 ]
 
 
-@dataclass(frozen=True)
-class EvalSettings:
-    """Thresholds and weights shared by every evaluation of one command."""
-
-    conf: float = 0.5
-    iou: float = 0.5
-    alpha: float = 0.5
-    w: float = 0.5
-
-
-def metrics_row(labels: pd.DataFrame, predictions: pd.DataFrame, settings: EvalSettings,
-                condition: str | None = None) -> dict[str, Any]:
-    """Evaluate one condition: ``{"condition": ..., <evaluate() keys>}`` (condition omitted when None)."""
-    from artuga.metrics import evaluate
-
-    result = evaluate(labels, predictions, conf=settings.conf, iou=settings.iou, alpha=settings.alpha,
-                      w=settings.w)
-    return result if condition is None else {"condition": condition, **result}
-
-
-def metrics_row_arrays(labels: LabelArrays, predictions: PredictionArrays, settings: EvalSettings,
-                       condition: str | None = None) -> dict[str, Any]:
-    """:func:`metrics_row` on the pandas-free arrays of ``read_label_arrays`` / ``read_prediction_arrays``."""
-    from artuga.metrics import evaluate_arrays
-
-    result = evaluate_arrays(labels.image, labels.boxes, labels.objectness, predictions.image, predictions.score,
-                             predictions.boxes, conf=settings.conf, iou=settings.iou, alpha=settings.alpha,
-                             w=settings.w)
-    return result if condition is None else {"condition": condition, **result}
-
-
 def _wide_console() -> Any:
     """stderr console at least 110 columns wide (rich would crop the table to 80 in a pipe)."""
     from rich.console import Console
@@ -143,110 +107,52 @@ def show_rows(rows: list[dict[str, Any]], title: str, first_header: str = "Condi
                           f"acc_box {format_value(r.get('acc_box'))}", highlight=False, soft_wrap=True)
 
 
-def _parse_bands(text: str | None, altitudes: Any) -> list[float]:
-    import numpy as np
+def show_comparison(rows: list[dict[str, Any]], paper: list[dict[str, Any]] | None, title: str) -> None:
+    """Rich table on stderr: the paper's five columns (paper's value in brackets), then more."""
+    from artuga.metrics.tables import PAPER_COLUMNS, format_value
+    from rich import box
+    from rich.table import Table
 
-    if text:
-        try:
-            edges = [float(v) for v in text.split(",")]
-        except ValueError as exc:
-            raise UsageError(f"--bands must be comma-separated numbers, e.g. 0,2,4,8 (got {text!r})") from exc
-        if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:], strict=False)):
-            raise UsageError(f"--bands needs at least two increasing edges (got {text!r})")
-        return edges
-    finite = np.asarray(altitudes, dtype=float)
-    finite = finite[np.isfinite(finite)]
-    if len(finite) == 0:
-        return [0.0, 1.0]
-    q = np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 1.0]), 2)
-    q[0] = np.floor(finite.min() * 100) / 100  # round the outer edges outwards: every image in a band
-    q[-1] = np.ceil(finite.max() * 100) / 100
-    edges = np.unique(q)
-    if len(edges) == 1:
-        edges = np.array([edges[0], edges[0] + 0.01])
-    return [float(e) for e in edges]
+    ref = {r["condition"]: r for r in paper or []}
+    table = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False,
+                  caption="(paper's value in brackets)" if paper else None, caption_justify="left")
+    table.add_column("Condition", style="bold", no_wrap=True)
+    table.add_column("Images (pos.)", justify="right", no_wrap=True)
+    for _, header in PAPER_COLUMNS:
+        table.add_column(header, justify="right", no_wrap=True)
+    extra = [("precision", "Prec."), ("tnr", "TNR"), ("acc", "acc")]
+    for _, header in extra:
+        table.add_column(header, justify="right", no_wrap=True)
+    for r in rows:
+        p = ref.get(r["condition"])
+        cells = []
+        for k, _ in PAPER_COLUMNS:
+            cell = format_value(r.get(k), 3)
+            if p is not None:
+                cell += f" ({format_value(p.get(k), 2)})"
+            cells.append(cell)
+        table.add_row(str(r["condition"]), f"{r['n_images']} ({r['n_positive']})", *cells,
+                      *[format_value(r.get(k), 3) for k, _ in extra])
+    console = err_console
+    if console.width < 140 and not console.is_terminal:  # rich would crop the table to 80 columns in a pipe
+        from rich.console import Console
 
-
-def altitude_rows(labels: LabelArrays, predictions: PredictionArrays, frames_csv: Path, bands: str | None,
-                  settings: EvalSettings) -> list[dict[str, Any]]:
-    """One metrics row per altitude band (``[lo, hi)``, last band closed).
-
-    An image's frame is the stem of its ``source`` (augmented copies) or of
-    ``image``; its altitude is ``altitude_m`` of that frame in frames.csv.
-    """
-    import numpy as np
-    from artuga.datasets.csvfast import read_table, to_float
-
-    header, t = read_table(frames_csv)
-    for col in ("frame", "altitude_m"):
-        if col not in header:
-            raise DataError(f"missing column {col!r} (need frame,timestamp,altitude_m)", frames_csv)
-    alt, bad = to_float(t["altitude_m"])
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise DataError(f"row {i + 2}: altitude_m is not a number ({t['altitude_m'][i]!r})", frames_csv)
-    by_frame = dict(zip(t["frame"], alt.tolist(), strict=True))
-    src = labels.image if labels.source is None else np.where(labels.source != "", labels.source, labels.image)
-    stems = [Path(s.replace("\\", "/")).stem for s in src.tolist()]
-    missing = [s for s in stems if s not in by_frame]
-    if missing:
-        raise DataError(f"frame {missing[0]!r} (from labels) is not in frames.csv; "
-                        f"{len(missing)} image(s) without altitude", frames_csv)
-    image_alt = np.array([by_frame[s] for s in stems], dtype=float)
-    edges = _parse_bands(bands, image_alt)
-    rows = []
-    for i, (lo, hi) in enumerate(zip(edges, edges[1:], strict=False)):
-        last = i == len(edges) - 2
-        inside = (image_alt >= lo) & ((image_alt <= hi) if last else (image_alt < hi))
-        if not inside.any():
-            continue
-        sub = labels.subset(inside)
-        keep = np.isin(predictions.image, sub.image)
-        rows.append(metrics_row_arrays(sub, predictions.subset(keep), settings, condition=f"{lo:g}-{hi:g} m"))
-    return rows
+        console = Console(stderr=True, highlight=False, width=140)
+    console.print(table)
 
 
-def write_plots(conditions: list[tuple[str, Any]], folder: Path, iou: float) -> list[Path]:
-    """PR and F1-confidence curves of ``(label, Prepared)`` conditions -> folder/{pr_curve,f1_confidence}.png."""
-    from artuga.metrics.curves import confidence_curves, pr_curve
-    from artuga.metrics.plots import plot_f1_curves, plot_pr_curves
-
-    prs = [(label, *pr_curve(prep)) for label, prep in conditions]
-    f1s = [(label, confidence_curves(prep, iou=iou)) for label, prep in conditions]
-    return [plot_pr_curves(prs, folder / "pr_curve.png"), plot_f1_curves(f1s, folder / "f1_confidence.png")]
-
-
-def prepare_arrays(labels: LabelArrays, predictions: PredictionArrays) -> Any:
-    """:class:`artuga.metrics.detection.Prepared` of the array readers' output."""
-    from artuga.metrics.detection import Prepared
-
-    return Prepared(labels.image, labels.boxes, labels.objectness, predictions.image, predictions.score,
-                    predictions.boxes)
-
-
-def eval_labels(labels_csv: Path, predictions_csv: Path, settings: EvalSettings, split: str | None,
-                altitude: Path | None, bands: str | None, plots: Path | None = None
-                ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The ``--labels/--predictions`` mode: (overall row, per-altitude rows). Reads both files
-    without pandas (its import costs more than evaluating 10,000 images)."""
-    import numpy as np
-    from artuga.datasets.labels_arrays import read_label_arrays
-    from artuga.datasets.predictions import read_prediction_arrays
-
-    labels = read_label_arrays(labels_csv)
-    if len(labels) == 0:
-        raise DataError("has no rows (nothing to evaluate)", labels_csv)
-    predictions = read_prediction_arrays(predictions_csv, known_images=labels.image)
-    if split is not None:
-        labels = labels.subset(labels.split == split)
-        if len(labels) == 0:
-            raise DataError(f"no image has split {split!r}", labels_csv)
-        predictions = predictions.subset(np.isin(predictions.image, labels.image))
-    overall = metrics_row_arrays(labels, predictions, settings)
-    rows = altitude_rows(labels, predictions, altitude, bands, settings) if altitude is not None else []
-    if plots is not None:
-        write_plots([("all images", prepare_arrays(labels, predictions))], plots, settings.iou)
-    return overall, rows
+def show_model_eval(res: ModelEval, settings: EvalSettings) -> None:
+    """The tables of an `artuga eval --model` run on stderr, and where its files went."""
+    show_comparison(res.rows, res.paper, f"{res.title}: {res.model.name} on {res.data} ({res.split}), "
+                                         f"conf {settings.conf:g}, IoU {settings.iou:g}")
+    if res.mode == "metrics":
+        r = res.rows[0]
+        err_console.print(f"TP {r['tp']}, FP {r['fp']}, FN {r['fn']}, acc_obj {r['acc_obj']:.3f}, "
+                          f"acc_box {r['acc_box']:.3f}", highlight=False, soft_wrap=True)
+        if res.band_rows:
+            show_rows(res.band_rows, "By altitude band", first_header="Altitude")
+    info(f"wrote {res.out}/ ({res.mode}.csv, .md, .json, predictions, pr_curve.png, f1_confidence.png"
+         + (", samples.png" if "samples.png" in res.files else "") + ")")
 
 
 def eval_(
@@ -257,12 +163,12 @@ def eval_(
     coco_gt: Path | None = typer.Option(None, "--coco-gt", help="COCO ground-truth JSON (instances_*.json)."),
     coco_dt: Path | None = typer.Option(None, "--coco-dt",
                                         help="COCO bbox results JSON (a list of detections)."),
-    conf: float = typer.Option(0.5, "--conf", min=0.0, max=1.0,
+    conf: float = typer.Option(EvalSettings.conf, "--conf", min=0.0, max=1.0,
                                help="Confidence threshold tau for TPR/TNR and TP/FP/FN (AP: every score)."),
-    iou: float = typer.Option(0.5, "--iou", min=0.0, max=1.0, help="IoU for a true positive (TP/FP/FN)."),
-    alpha: float = typer.Option(0.5, "--alpha", min=0.0, max=1.0,
+    iou: float = typer.Option(EvalSettings.iou, "--iou", min=0.0, max=1.0, help="IoU for a true positive (TP/FP/FN)."),
+    alpha: float = typer.Option(EvalSettings.alpha, "--alpha", min=0.0, max=1.0,
                                 help="acc_obj = alpha*TPR + (1-alpha)*TNR (paper, Training)."),
-    acc_weight: float = typer.Option(0.5, "--acc-weight", min=0.0, max=1.0,
+    acc_weight: float = typer.Option(EvalSettings.w, "--acc-weight", min=0.0, max=1.0,
                                      help="acc = w*acc_box + (1-w)*acc_obj (paper's w_acc)."),
     split: str | None = typer.Option(None, "--split",
                                      help="Only images of this split: train, val, test or all (with --model the "
@@ -291,10 +197,12 @@ def eval_(
     weather: bool = typer.Option(False, "--weather",
                                  help="Run the paper's weather restrictions (Table III) with artuga augment's "
                                  "transforms."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the --weather transforms (same seed, same numbers)."),
-    batch: int = typer.Option(64, "--batch", min=1, help="Inference batch size (--model)."),
-    device: str = typer.Option("auto", "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps (--model)."),
-    samples: int = typer.Option(4, "--samples", min=0,
+    seed: int = typer.Option(ModelEvalOptions.seed, "--seed",
+                             help="Seed of the --weather transforms (same seed, same numbers)."),
+    batch: int = typer.Option(ModelEvalOptions.batch, "--batch", min=1, help="Inference batch size (--model)."),
+    device: str = typer.Option(ModelEvalOptions.device, "--device",
+                               help="auto (cuda, mps, cpu), cpu, cuda or mps (--model)."),
+    samples: int = typer.Option(ModelEvalOptions.samples, "--samples", min=0,
                                 help="Images per condition in samples.png (--model; 0: no figure)."),
     threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (--model; default: "
                                        "torch's)."),
@@ -305,16 +213,22 @@ def eval_(
     csv_mode = labels is not None or predictions is not None
     coco_mode = coco_gt is not None or coco_dt is not None
     if model is not None or data is not None or disable is not None or ablation or weather:
-        from artuga.commands.eval_model import ModelEvalOptions, run_model_eval
+        from artuga.model.evaluation import evaluate_model
 
         if csv_mode or coco_mode:
             raise UsageError("--model, --data, --disable, --ablation and --weather do not go with "
                              "--labels/--predictions or --coco-gt/--coco-dt")
         if plots is not None:
             raise UsageError("--plots applies to --labels/--predictions (with --model the figures go to --out)")
-        run_model_eval(ModelEvalOptions(model, data, split, disable, ablation, weather, out, as_json, seed, batch,
-                                        device, samples, threads, altitude, bands),
-                       EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight))
+        settings = EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight)
+        res = evaluate_model(ModelEvalOptions(model=model, data=data, split=split, disable=disable, ablation=ablation,
+                                              weather=weather, out=out, seed=seed, batch=batch, device=device,
+                                              samples=samples, threads=threads, altitude=altitude, bands=bands),
+                             settings)
+        if as_json:
+            emit_json(res.payload)
+        else:
+            show_model_eval(res, settings)
         return
     if csv_mode == coco_mode:
         raise UsageError("give either --labels and --predictions, --coco-gt and --coco-dt, or --model and --data")
@@ -332,7 +246,7 @@ def eval_(
         raise UsageError("--bands needs --altitude")
 
     if coco_mode:
-        from artuga.metrics.coco import evaluate_coco_files
+        from artuga.metrics.coco_files import evaluate_coco_files
 
         assert coco_gt is not None and coco_dt is not None
         stats = evaluate_coco_files(coco_gt, coco_dt)
@@ -355,7 +269,9 @@ def eval_(
 
     assert labels is not None and predictions is not None
     settings = EvalSettings(conf=conf, iou=iou, alpha=alpha, w=acc_weight)
-    overall, band_rows = eval_labels(labels, predictions, settings, split, altitude, bands, plots)
+    from artuga.metrics.rows import evaluate_csv
+
+    overall, band_rows = evaluate_csv(labels, predictions, settings, split, altitude, bands, plots)
     rows = [{"condition": "All", **overall}, *band_rows]
     if out is not None:
         write_tables(rows, out)

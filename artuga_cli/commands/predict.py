@@ -7,6 +7,9 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info
 from artuga.core.errors import UsageError
+from artuga.model.options import SPLIT_CHOICES, PredictOptions
+
+D = PredictOptions  # the defaults of every option below
 
 EXAMPLES = """
 Examples:
@@ -28,16 +31,16 @@ def predict(
         None, "--capture", help="Raw capture folder -> detections.csv (docs/formats.md#detections); "
         "needs `artuga fuse`."
     ),
-    split: str = typer.Option("all", "--split", help="train, val, test or all."),
-    out: Path = typer.Option(Path("predictions.csv"), "--out", help="Output CSV."),
+    split: str = typer.Option(D.split, "--split", help="train, val, test or all."),
+    out: Path = typer.Option(D.out, "--out", help="Output CSV."),
     onnx: Path | None = typer.Option(
         None, "--onnx", help="Use this exported ONNX model (ONNX Runtime) instead of --model."
     ),
     disable: str = typer.Option(
         "", "--disable", help="Zero these channels first, e.g. lidar or lidar,thermal."
     ),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda or mps (PyTorch only)."),
-    batch: int = typer.Option(64, "--batch", min=1, help="Inference batch size."),
+    device: str = typer.Option(D.device, "--device", help="auto, cpu, cuda or mps (PyTorch only)."),
+    batch: int = typer.Option(D.batch, "--batch", min=1, help="Inference batch size."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Predict one box and objectness score per image (image,score,xmin,ymin,xmax,ymax in pixels)."""
@@ -45,21 +48,23 @@ def predict(
         raise UsageError("give exactly one of --data DIR or --capture DIR")
     if model is None and onnx is None:
         raise UsageError("give --model CKPT or --onnx FILE")
-    if split not in ("all", "train", "val", "test"):
+    if split not in SPLIT_CHOICES:
         raise UsageError(f"--split must be train, val, test or all (got {split!r})")
-    disabled = [c.strip() for c in disable.split(",") if c.strip()]
+    disabled = tuple(c.strip() for c in disable.split(",") if c.strip())
+    opts = PredictOptions(model=model, onnx=onnx, data=data, capture=capture, split=split, out=out,
+                          disable=disabled, device=device, batch=batch)
     if capture is not None:
         from artuga.model.predict import predict_capture
 
-        df = predict_capture(model, capture, out, onnx=onnx, device=device, batch=batch, disable=disabled)
+        df = predict_capture(opts)
         info(f"wrote {out} ({len(df)} frames)")
         if as_json:
             emit_json({"out": str(out), "frames": len(df)})
         return
-    from artuga.model.predict import predict_dataset, write_predictions
+    from artuga.datasets.predictions import write_predictions
+    from artuga.model.predict import predict_dataset
 
-    assert data is not None
-    df = predict_dataset(model, data, None if split == "all" else split, disabled, device, onnx, batch)
+    df = predict_dataset(opts)
     write_predictions(out, df)
     info(f"wrote {out} ({len(df)} images, {int((df['score'] >= 0.5).sum())} with score >= 0.5)")
     if as_json:

@@ -7,6 +7,9 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, progress
 from artuga.core.errors import UsageError
+from artuga.model.options import PRESETS, TrainOptions
+
+D = TrainOptions  # the defaults of every option below
 
 EXAMPLES = """
 Examples:
@@ -42,47 +45,48 @@ def parse_widths(text: str | None) -> tuple[int, int, int] | None:
 
 def train(
     data: Path = typer.Option(
-        Path("dataset"),
+        D.data,
         "--data",
         help="Fused dataset folder (docs/formats.md#dataset) with train and val splits. Default: ./dataset.",
     ),
-    preset: str = typer.Option("auto", "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
+    preset: str = typer.Option(D.preset, "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
     epochs: int | None = typer.Option(
-        None,
+        D.epochs,
         "--epochs",
         min=1,
         help="Epochs (default: 200 for paper as in the paper, 8 for tiny; with --resume the run's own value).",
     ),
-    batch: int = typer.Option(16, "--batch", min=1, help="Batch size (per process under torchrun)."),
-    lr: float = typer.Option(3e-4, "--lr", help="AdamW learning rate."),
-    patience: int = typer.Option(30, "--patience", min=1, help="Early stopping: epochs without a better val loss."),
+    batch: int = typer.Option(D.batch, "--batch", min=1, help="Batch size (per process under torchrun)."),
+    lr: float = typer.Option(D.lr, "--lr", help="AdamW learning rate."),
+    patience: int = typer.Option(D.patience, "--patience", min=1,
+                                 help="Early stopping: epochs without a better val loss."),
     lr_patience: int = typer.Option(
-        10, "--lr-patience", min=0, help="ReduceLROnPlateau patience (epochs) before lr x 0.1."
+        D.lr_patience, "--lr-patience", min=0, help="ReduceLROnPlateau patience (epochs) before lr x 0.1."
     ),
     out: Path | None = typer.Option(
-        None,
+        D.out,
         "--out",
         help="Run folder (default runs/train/<next free name>; with --resume: the latest run there).",
     ),
-    resume: bool = typer.Option(False, "--resume", help="Continue RUNDIR/last.pt exactly."),
-    seed: int = typer.Option(0, "--seed", help="Seed of initialization, shuffling and dropout."),
-    device: str = typer.Option("auto", "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps."),
-    workers: int = typer.Option(0, "--workers", min=0, help="DataLoader worker processes (images are in memory)."),
-    loss: str = typer.Option("ciou", "--loss", help="Box loss on positives: ciou, diou or giou."),
+    resume: bool = typer.Option(D.resume, "--resume", help="Continue RUNDIR/last.pt exactly."),
+    seed: int = typer.Option(D.seed, "--seed", help="Seed of initialization, shuffling and dropout."),
+    device: str = typer.Option(D.device, "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps."),
+    workers: int = typer.Option(D.workers, "--workers", min=0,
+                                help="DataLoader worker processes (images are in memory)."),
+    loss: str = typer.Option(D.loss, "--loss", help="Box loss on positives: ciou, diou or giou."),
     input_size: int | None = typer.Option(None, "--input-size", help="Override the preset's input size."),
     widths: str | None = typer.Option(None, "--widths", help="Override the stem widths, e.g. 16,32,320."),
     embed_dim: int | None = typer.Option(None, "--embed-dim", help="Override e_d (d_model = 3 e_d)."),
     depth: int | None = typer.Option(None, "--depth", help="Override the number of encoder layers."),
     heads: int | None = typer.Option(None, "--heads", help="Override the attention heads (must divide 3 e_d)."),
-    amp: bool = typer.Option(True, "--amp/--no-amp", help="Mixed precision on CUDA."),
-    threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads for torch (default: torch's)."),
+    amp: bool = typer.Option(D.amp, "--amp/--no-amp", help="Mixed precision on CUDA."),
+    threads: int | None = typer.Option(D.threads, "--threads", min=1, help="CPU threads for torch (default: torch's)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Train ViTAL on a fused dataset (see HELP)."""
-    from artuga.model.train import TrainOptions
     from artuga.model.train import train as run_train
 
-    if preset not in ("auto", "tiny", "paper"):
+    if preset not in PRESETS:
         raise UsageError(f"--preset must be tiny, paper or auto (got {preset!r})")
     overrides = {
         "input_size": input_size,

@@ -1,21 +1,16 @@
-"""Model-driven evaluation: run a ViTAL checkpoint over a fused dataset under test conditions.
-
-Used by ``artuga eval --model CKPT --data DIR`` (``--disable``, ``--ablation``, ``--weather``).
+"""The test conditions of `artuga eval --model` and the images a model sees under them.
 
 - :func:`load_split` decodes the images of one split (or ``all``) once, at dataset
-  resolution, in dataset.yaml channel order: ``(N, H, W, 3)`` uint8.
-- A :class:`Condition` says which modalities are zeroed (sensor failure) and which
-  named weather condition of ``artuga.augment`` is applied first.
-  :func:`condition_images` renders a condition: weather per image with
-  ``numpy.random.default_rng([seed, condition_index, row])`` (same seed, same bytes,
-  whatever the batch size), then the disabled channels set to 0.
-- :class:`ModelRunner` loads the checkpoint (``artuga.model.checkpoint``) and returns
-  docs/formats.md#predictions predictions (one row per image). Images are resized to the model input
-  exactly as ``artuga.model.data.FusedDataset`` does (so the predictions equal
-  ``artuga predict``'s) and decoded with ``artuga.model.train.predictions_frame``.
-
-torch, cv2 and pandas are imported inside the functions, so importing ``artuga.metrics``
-stays numpy-only.
+  resolution, in dataset.yaml channel order: ``(N, H, W, 3)`` uint8; unlabelled images are
+  refused (label them with `artuga annotate`).
+- A :class:`Condition` says which modalities are zeroed (sensor failure) and which named
+  weather condition of ``artuga.augment`` is applied first. :func:`condition_images`
+  renders it: weather per image with ``numpy.random.default_rng([seed, index, row])``
+  (same seed, same bytes, whatever the batch size), then the disabled channels zeroed by
+  ``artuga.datasets.fused.zero_modalities`` (the rule of augment's modality dropout).
+- :func:`run_condition` feeds them to the one inference path
+  (:class:`artuga.model.inference.Detector`), so the plain run's predictions equal
+  ``artuga predict``'s.
 """
 
 from __future__ import annotations
@@ -27,14 +22,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from artuga.core.errors import DataError, UsageError
+from artuga.datasets.fused import read_dataset_info, zero_modalities
+from artuga.datasets.labels import LABELS, read_labels, refuse_unlabelled
 from artuga.metrics.paper import ABLATION, MODALITIES
+from artuga.model.options import SPLIT_CHOICES
 
 if TYPE_CHECKING:
     import pandas as pd
+    from artuga.datasets.predictions import PredictionArrays
+    from artuga.model.inference import Detector
 
 #: Display names of the modalities (paper spelling).
 MODALITY_LABELS = {"visual": "Visual", "thermal": "Thermal", "lidar": "LiDAR"}
-SPLIT_CHOICES = ("train", "val", "test", "all")
 
 
 @dataclass(frozen=True)
@@ -50,6 +49,14 @@ class Condition:
         """File-name-safe form of the label ('Fog [50%,90%]' -> 'fog_50_90')."""
         out = "".join(c.lower() if c.isalnum() else "_" for c in self.label)
         return "_".join(p for p in out.split("_") if p) or "all"
+
+    @property
+    def rng_index(self) -> int:
+        """The weather rng key: the condition's position in ``artuga.augment.CONDITIONS`` + 1 (0: none),
+        so a row's images do not depend on the other rows."""
+        from artuga.augment import CONDITIONS
+
+        return list(CONDITIONS).index(self.weather) + 1 if self.weather is not None else 0
 
 
 @dataclass
@@ -120,8 +127,6 @@ def _split_counts(labels: pd.DataFrame) -> str:
 
 def default_split(data: str | Path) -> str:
     """'test' when labels.csv has test rows, else 'all'."""
-    from artuga.datasets.fused import LABELS, read_labels
-
     if not Path(data).is_dir():
         raise DataError("dataset folder not found", data)
     labels = read_labels(Path(data) / LABELS, data)
@@ -131,12 +136,11 @@ def default_split(data: str | Path) -> str:
 def load_split(data: str | Path, split: str = "test") -> EvalImages:
     """Read dataset.yaml, labels.csv and the images of ``split`` ('all': every row).
 
-    DataError (naming labels.csv) when the split has no images; image problems
-    (missing, not 3x8-bit, wrong size) name the image file.
+    DataError (naming labels.csv) when the split has no images or the dataset has unlabelled
+    ones; image problems (missing, not 3x8-bit, wrong size) name the image file.
     """
     from artuga.augment.dataset import lidar_encoding_of
-    from artuga.datasets.fused import LABELS, read_dataset_info, read_labels, resolve_image
-    from artuga.model.data import load_image, select_split
+    from artuga.model.data import load_images, select_split
 
     root = Path(data)
     if not root.is_dir():
@@ -146,28 +150,16 @@ def load_split(data: str | Path, split: str = "test") -> EvalImages:
     info = read_dataset_info(root)
     labels_path = root / LABELS
     all_labels = read_labels(labels_path, root)
+    refuse_unlabelled(all_labels["objectness"].to_numpy(), labels_path, "evaluating")
     labels = select_split(all_labels, None if split == "all" else split)
     if len(labels) == 0:
         if len(all_labels) == 0:
             raise DataError("has no rows (nothing to evaluate)", labels_path)
         raise DataError(f"no image has split {split!r} (rows per split: {_split_counts(all_labels)}); "
                         "use --split all for every image", labels_path)
-    w, h = info.image_size
-    images = np.empty((len(labels), h, w, 3), dtype=np.uint8)
-    for i, rel in enumerate(labels["image"]):
-        images[i] = load_image(resolve_image(root, rel, labels_path, i + 2), (w, h))
-    return EvalImages(root, split, labels, images, list(info.channels), (w, h), lidar_encoding_of(info),
+    images = load_images(root, [str(n) for n in labels["image"]], info.image_size, labels_path)
+    return EvalImages(root, split, labels, images, list(info.channels), info.image_size, lidar_encoding_of(info),
                       dict(info.extra))
-
-
-def channel_indices(channels: Sequence[str], disabled: Sequence[str], where: Path | None = None) -> list[int]:
-    """Array channel index of each disabled modality in ``channels`` (dataset.yaml order)."""
-    out = []
-    for name in disabled:
-        if name not in channels:
-            raise DataError(f"channels {list(channels)} have no {name!r} channel to disable", where)
-        out.append(list(channels).index(name))
-    return out
 
 
 def condition_images(ev: EvalImages, cond: Condition, seed: int, index: int,
@@ -186,81 +178,29 @@ def condition_images(ev: EvalImages, cond: Condition, seed: int, index: int,
             rng = np.random.default_rng([int(seed), int(index), int(row)])
             out[j], _, _ = apply_condition(out[j], cond.weather, rng, channels=ev.channels,
                                            lidar_encoding=ev.lidar_encoding)
-    for c in channel_indices(ev.channels, cond.disabled, ev.root / "dataset.yaml"):
-        out[..., c] = 0
-    return out
+    missing = [m for m in cond.disabled if m not in ev.channels]
+    if missing:
+        raise DataError(f"channels {list(ev.channels)} have no {missing[0]!r} channel to disable",
+                        ev.root / "dataset.yaml")
+    return zero_modalities(out, ev.channels, cond.disabled) if cond.disabled else out
 
 
-class ModelRunner:
-    """A ViTAL checkpoint ready for batched inference on dataset-resolution images."""
-
-    def __init__(self, checkpoint: str | Path, device: str = "auto", batch: int = 64) -> None:
-        from artuga.model.checkpoint import model_from_checkpoint
-        from artuga.model.train import pick_device
-
-        self.path = Path(checkpoint)
-        self.device = pick_device(device)
-        net, ckpt = model_from_checkpoint(self.path, map_location="cpu")
-        self.net = net.to(self.device).eval()
-        self.input_size = int(net.config.input_size)
-        channels = ckpt.get("channels")
-        self.channels: list[str] | None = [str(c) for c in channels] if channels else None
-        self.preset = str(ckpt.get("config", {}).get("preset", ""))
-        self.epoch = ckpt.get("epoch")
-        self.batch = max(1, int(batch))
-
-    def model_input(self, images: np.ndarray, channels: Sequence[str]) -> np.ndarray:
-        """(N, H, W, 3) uint8 in ``channels`` order -> (N, 3, S, S) uint8 in the model's channel order."""
-        import cv2
-        from artuga.model.data import channel_permutation
-
-        perm = channel_permutation(list(channels), self.channels, self.path)
-        s = self.input_size
-        n, h, w = images.shape[:3]
-        out = np.empty((n, 3, s, s), dtype=np.uint8)
-        for i in range(n):
-            img = images[i]
-            if (w, h) != (s, s):  # exactly FusedDataset's resize
-                img = cv2.resize(img, (s, s), interpolation=cv2.INTER_AREA if w > s else cv2.INTER_LINEAR)
-            out[i] = img.transpose(2, 0, 1)[perm]
-        return out
-
-    def predict(self, images: np.ndarray, channels: Sequence[str], names: Sequence[str],
-                size: tuple[int, int]) -> pd.DataFrame:
-        """Predictions (docs/formats.md#predictions), one row per image, pixels of ``size``."""
-        import torch
-        from artuga.model.train import predictions_frame
-
-        objs, boxes = [], []
-        with torch.inference_mode():
-            for start in range(0, len(images), self.batch):
-                x = self.model_input(images[start:start + self.batch], channels)
-                t = torch.from_numpy(x).to(self.device).float().div_(255.0)
-                o, b = self.net(t)
-                objs.append(o.float().cpu())
-                boxes.append(b.float().cpu())
-        obj = torch.cat(objs) if objs else torch.zeros(0)
-        box = torch.cat(boxes) if boxes else torch.zeros(0, 4)
-        return predictions_frame(list(names), obj, box, float(size[0]), float(size[1]))
-
-
-def run_condition(runner: ModelRunner, ev: EvalImages, cond: Condition, seed: int, index: int,
-                  chunk: int = 1024) -> pd.DataFrame:
-    """Predictions of ``runner`` on ``ev`` under ``cond`` (see :func:`condition_images`).
+def run_condition(detector: Detector, ev: EvalImages, cond: Condition, seed: int, index: int,
+                  chunk: int = 1024) -> PredictionArrays:
+    """Predictions of ``detector`` on ``ev`` under ``cond`` (see :func:`condition_images`), one per image.
 
     The condition's images are rendered about ``chunk`` rows (whole batches) at a time, so
     memory stays at one chunk beyond the split's images; the result does not depend on ``chunk``.
     """
-    import pandas as pd
+    from artuga.model.inference import Detections
 
     names = ev.names
-    chunk = max(runner.batch, chunk // runner.batch * runner.batch)  # whole batches: same floats as unchunked
+    chunk = max(detector.batch, chunk // detector.batch * detector.batch)  # whole batches: same floats
     parts = []
     for start in range(0, len(names), chunk):
         rows = list(range(start, min(start + chunk, len(names))))
-        images = condition_images(ev, cond, seed, index, rows=rows)
-        parts.append(runner.predict(images, ev.channels, names[rows[0]:rows[-1] + 1], ev.size))
-    return pd.concat(parts, ignore_index=True) if len(parts) != 1 else parts[0]
+        parts.append(detector.detect(condition_images(ev, cond, seed, index, rows=rows), ev.channels))
+    return Detections.concat(parts).arrays(names)
 
 
 def sample_rows(labels: pd.DataFrame, k: int) -> list[int]:

@@ -1,0 +1,84 @@
+"""The options of `artuga train`, `predict` and `eval --model`, each default declared once.
+
+Plain dataclasses that import neither torch nor numpy: the command modules take their
+option defaults from here (``typer.Option(TrainOptions.batch, ...)``) while `artuga --help`
+stays fast, and the library functions take the same objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from artuga.model.runs import TRAIN_ROOT
+
+#: The dataset folder `artuga fuse` writes by default, and what train/predict/eval read without --data.
+DEFAULT_DATA = Path("dataset")
+PRESETS = ("auto", "tiny", "paper")
+#: Default epochs per preset: the paper's 200; tiny is sized to train the 914-frame recipe
+#: (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
+DEFAULT_EPOCHS = {"paper": 200, "tiny": 8}
+SPLIT_CHOICES = ("train", "val", "test", "all")
+
+
+@dataclass
+class TrainOptions:
+    """`artuga train` (artuga.model.train.train)."""
+
+    data: Path = DEFAULT_DATA
+    out: Path | None = None
+    preset: str = "auto"             # auto: paper on a GPU, tiny on CPU
+    epochs: int | None = None        # None: DEFAULT_EPOCHS of the preset, or the resumed run's value
+    batch: int = 16
+    lr: float = 3e-4
+    patience: int = 30
+    lr_patience: int = 10
+    resume: bool = False
+    seed: int = 0
+    device: str = "auto"
+    workers: int = 0
+    loss: str = "ciou"
+    w_obj: float = 1.0
+    w_box: float = 1.0
+    amp: bool = True
+    overrides: dict[str, Any] = field(default_factory=dict)  # input_size, widths, depth, heads, embed_dim
+    runs_root: Path = TRAIN_ROOT
+    figures: bool = True
+    threads: int | None = None       # torch intra-op threads (None: torch's default)
+
+
+@dataclass
+class PredictOptions:
+    """`artuga predict` (artuga.model.predict): a checkpoint or an ONNX model over a dataset or a capture."""
+
+    model: Path | None = None        # a checkpoint written by `artuga train`
+    onnx: Path | None = None         # or an exported ONNX model (ONNX Runtime)
+    data: Path | None = None         # a fused dataset -> predictions.csv
+    capture: Path | None = None      # or a raw capture, fused on the fly -> detections.csv
+    split: str = "all"
+    out: Path = Path("predictions.csv")
+    disable: Sequence[str] = ()      # modalities zeroed before inference
+    device: str = "auto"
+    batch: int = 64
+
+
+@dataclass
+class ModelEvalOptions:
+    """`artuga eval --model` (artuga.model.evaluation.evaluate_model)."""
+
+    model: Path | None = None        # None: best.pt of the latest run under runs/train
+    data: Path | None = None         # None: ./dataset
+    split: str | None = None         # None: test, or all when labels.csv has no test row
+    disable: str | None = None       # 'lidar,thermal'
+    ablation: bool = False
+    weather: bool = False
+    out: Path | None = None          # None: runs/eval/exp (ablation, weather)
+    seed: int = 0
+    batch: int = 64
+    device: str = "auto"
+    samples: int = 4
+    threads: int | None = None
+    altitude: Path | None = None
+    bands: str | None = None
