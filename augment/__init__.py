@@ -3,6 +3,11 @@
 Every op is a pure function ``op(image, boxes, rng, **params) -> (image, boxes, description)``
 on a uint8 ``(H, W, 3)`` image whose channel i is modality i (dataset.yaml ``channels``) and
 float xyxy boxes ``(N, 4)`` in continuous pixel coordinates.
+
+Owns the transforms (flips, brightness, fog, salt-and-pepper, modality dropout), the named
+weather conditions of the paper's Table III and `artuga augment` on a dataset folder. May
+import numpy, cv2, artuga.core and artuga.datasets (the dataset format, the channel list and
+its zero rule for a switched-off modality); never torch, artuga.model or the command layer.
 """
 
 from artuga.augment.channels import CHANNELS

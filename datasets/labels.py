@@ -152,8 +152,8 @@ def read_labels(path: str | Path, root: str | Path | None = None) -> pd.DataFram
 
     Columns: those of the file in file order (``split`` appended, filled with 'train', when
     absent); LABEL_COLUMNS typed (boxes float64 with NaN for negatives and unlabelled images,
-    objectness int64 with UNLABELLED for unlabelled images, image str); every other column as
-    strings with NaN for empty cells. ``root`` is accepted for the callers' symmetry: image
+    objectness int64 with UNLABELLED for unlabelled images); image, split and every other column
+    as pandas strings (``dtype=str``) with NaN for empty cells. ``root`` is accepted for the callers' symmetry: image
     paths are checked against the folder of ``path`` either way (only their form matters).
     """
     import pandas as pd
@@ -162,16 +162,16 @@ def read_labels(path: str | Path, root: str | Path | None = None) -> pd.DataFram
     cols: dict[str, object] = {}
     for name in header:
         if name == "image":
-            cols[name] = pd.Series(arrays.image, dtype=object)
+            cols[name] = pd.Series(arrays.image.tolist(), dtype=str)
         elif name in BOX_COLUMNS:
             cols[name] = arrays.boxes[:, BOX_COLUMNS.index(name)]
         elif name == "objectness":
             cols[name] = arrays.objectness
         elif name == "split":
-            cols[name] = pd.Series(arrays.split, dtype=object)
+            cols[name] = pd.Series(arrays.split.tolist(), dtype=str)
         else:
-            raw = np.array(t[name], dtype=object)
-            cols[name] = pd.Series(np.where(is_na(t[name]), np.nan, raw), dtype=object)
+            cols[name] = pd.Series([None if na else v for v, na in zip(t[name], is_na(t[name]), strict=True)],
+                                   dtype=str)
     df = pd.DataFrame(cols, index=pd.RangeIndex(len(arrays)))
     if "split" not in df.columns:
         df["split"] = "train"

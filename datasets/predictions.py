@@ -53,7 +53,7 @@ def predictions_frame(image: Iterable[str], score: np.ndarray, boxes: np.ndarray
     import pandas as pd
 
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    df = pd.DataFrame({"image": pd.Series([str(i) for i in image], dtype=object),
+    df = pd.DataFrame({"image": pd.Series([str(i) for i in image], dtype=str),
                        "score": np.asarray(score, dtype=np.float64)})
     for j, c in enumerate(BOX_COLUMNS):
         df[c] = b[:, j]

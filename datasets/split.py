@@ -3,7 +3,8 @@
 Images are grouped (an augmented copy stays with the image it came from, through
 the ``source`` column), groups are stratified by objectness and shuffled by the
 seed, and the totals follow the ratios with largest-remainder rounding, so
-80/10/10 of 914 images gives exactly 731/91/92, split the same way every time.
+80/10/10 of 914 images gives exactly 731/92/91 (train/val/test: the one image left over by
+the rounding goes to val, the first of the tied remainders), split the same way every time.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from artuga.core.errors import UsageError
-from artuga.datasets.fused import SPLITS
+from artuga.datasets.labels import SPLITS
 
 
 def parse_ratios(text: str) -> tuple[float, float, float]:

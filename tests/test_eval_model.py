@@ -18,10 +18,10 @@ import pytest
 import torch
 import yaml
 from artuga.metrics import EVAL_JSON_KEYS
+from artuga.metrics.paper import ABLATION, WEATHER
 from artuga.model.evaluation import RUN_FILE
 from artuga.model.evaluation.conditions import Condition, condition_images, load_split, run_condition
 from artuga.model.inference import Detector
-from artuga.metrics.paper import ABLATION, WEATHER
 from artuga.model.train import TrainOptions, train
 from model_fixtures import make_fused_dataset
 

@@ -22,6 +22,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from model_fixtures import make_fused_dataset  # noqa: E402
+from test_golden import make_model  # noqa: E402  (the same untrained tiny ViTAL, input 32)
 
 PINNED = Path(__file__).with_name("golden") / "eval_model.json"
 RUNS = {
@@ -29,18 +30,6 @@ RUNS = {
     "weather": ["--split", "test", "--weather", "--seed", "3"],
     "disable": ["--split", "all", "--disable", "lidar,thermal"],
 }
-
-
-def make_model(path: Path) -> None:
-    import torch
-    from artuga.model.checkpoint import save_checkpoint
-    from artuga.model.vital import ViTAL, preset_config
-
-    torch.manual_seed(0)
-    config = preset_config("tiny", input_size=32)
-    model = ViTAL(config).eval()
-    save_checkpoint(path, {"config": config.to_dict(), "channels": ["visual", "thermal", "lidar"],
-                           "model": model.state_dict(), "epoch": 0})
 
 
 def artuga(*args: str) -> str:

@@ -33,7 +33,8 @@ def test_split_is_stratified_and_seeded(cli, tmp_path):
     assert code == 0, err
     counts = json.loads(out)
     assert sum(c["images"] for c in counts.values()) == 914
-    assert counts["train"]["images"] == 731 and counts["val"]["images"] in (91, 92)
+    # largest remainder: 731.2/91.4/91.4 -> the image left over goes to val (the first tied remainder)
+    assert [counts[s]["images"] for s in ("train", "val", "test")] == [731, 92, 91]
     # each split keeps the positive rate within one image of the whole
     for c in counts.values():
         assert abs(c["positives"] - c["images"] * 777 / 914) <= 1.5
@@ -76,3 +77,16 @@ def test_bad_labels_row_named(cli, tmp_path):
     code, _, err = cli("split", "--data", data)
     assert code == 1 and "row 5" in err and "labels.csv" in err
     assert np.isclose(pd.read_csv(data / "labels.csv").loc[3, "xmin"], 99.0)
+
+
+def test_unlabelled_images_are_refused(cli, tmp_path):
+    data = make_dataset(tmp_path / "d", n=10, n_neg=2)
+    text = (data / "labels.csv").read_text().splitlines()
+    text[3] = "images/0002.png,,,,,,,"  # empty objectness: not labelled yet
+    text[4] = "images/0003.png,,,,,,,"
+    (data / "labels.csv").write_text("\n".join(text) + "\n")
+    before = (data / "labels.csv").read_bytes()
+    code, out, err = cli("split", "--data", data)
+    assert code == 1 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "labels.csv" in err and "2 unlabelled images" in err and "artuga annotate" in err
+    assert (data / "labels.csv").read_bytes() == before

@@ -23,12 +23,14 @@ def split(
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout."),
 ) -> None:
     """Assign a stratified (by objectness) train/val/test split; augmented copies follow their source."""
-    from artuga.datasets.fused import LABELS, read_dataset_info, read_labels, write_dataset_info, write_labels
+    from artuga.datasets.fused import read_dataset_info, write_dataset_info
+    from artuga.datasets.labels import LABELS, read_labels, refuse_unlabelled, write_labels
     from artuga.datasets.split import assign_splits, parse_ratios
 
     r = parse_ratios(ratios)
     info_ = read_dataset_info(data)
     labels = read_labels(data / LABELS, data)
+    refuse_unlabelled(labels["objectness"].to_numpy(), data / LABELS, "splitting")
     labels["split"] = assign_splits(labels, r, seed)
     counts = {s: {"images": int((labels["split"] == s).sum()),
                   "positives": int(((labels["split"] == s) & (labels["objectness"] == 1)).sum())}
