@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from artuga.augment.fog import smooth_noise
 from artuga.core.io import atomic_dir
-from artuga.datasets.fused import DatasetInfo, write_dataset_info, write_labels
+from artuga.datasets.fused import CHANNELS, DatasetInfo, write_dataset_info, write_labels
 
 
 def demo_image(rng: np.random.Generator, size: int = 160, positive: bool = True
@@ -72,7 +72,7 @@ def make_demo_dataset(out: str | Path, n: int = 12, size: int = 160, seed: int =
             records.append({"image": name, "xmin": b[0], "ymin": b[1], "xmax": b[2], "ymax": b[3],
                             "objectness": int(box is not None), "split": splits[i]})
         write_labels(tmp / "labels.csv", pd.DataFrame.from_records(records))
-        write_dataset_info(tmp, DatasetInfo("demo", (size, size), ["visual", "thermal", "lidar"],
+        write_dataset_info(tmp, DatasetInfo("demo", (size, size), list(CHANNELS),
                                             {"source": "artuga.augment.demo", "seed": seed,
                                              "lidar_encoding": "intensity"}))
     return out

@@ -1,6 +1,7 @@
 """`artuga bench` figures for both presets: ViTAL vs ViT-B/16, PyTorch eager vs ONNX Runtime.
 
     python benchmarks/bench_model.py [--runs 20]
+    python benchmarks/bench_model.py --quick --out /tmp/model.json     # 2 runs each: check that it works
 
 Writes benchmarks/results/model.json: {"paper": <artuga bench --json>, "tiny": {...}} with
 parameters, GFLOPs, batch-1 latency (median after warm-up), batch-16 throughput, ONNX Runtime
@@ -23,7 +24,11 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--batch-runs", type=int, default=3)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "model.json")
+    ap.add_argument("--quick", action="store_true", help="2 timed runs and 1 batch run, no warm-up to speak of")
     args = ap.parse_args()
+    if args.quick:
+        args.runs, args.batch_runs = 2, 1
     out = {
         "paper": run_bench("paper", runs=args.runs, batch_runs=args.batch_runs, threads=args.threads),
         "tiny": run_bench(
@@ -31,7 +36,7 @@ def main() -> None:
         ),
         "note": "CPU only; measured on the shared 2-core machine while other jobs ran (noisy)",
     }
-    path = ROOT / "benchmarks" / "results" / "model.json"
+    path = args.out
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
     for preset in ("paper", "tiny"):

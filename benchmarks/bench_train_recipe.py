@@ -1,6 +1,7 @@
 """The paper's recipe end to end on synthetic data, timed: synth -> fuse -> split -> augment -> train -> eval.
 
     python benchmarks/bench_train_recipe.py [--work DIR] [--frames 914] [--heldout 200] [--preset tiny]
+    python benchmarks/bench_train_recipe.py --quick     # 40 + 12 frames, 1 epoch, into --work only
 
 1. ``artuga synth`` a 914-frame training capture (seed 0) and a held-out capture (seed 1),
 2. ``artuga fuse`` both (160 x 160), ``artuga split`` the training one 80/10/10,
@@ -57,7 +58,21 @@ def main() -> None:
     ap.add_argument("--preset", default="tiny")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--train-args", default="", help="extra `artuga train` arguments, space separated")
+    ap.add_argument("--results", type=Path, default=RESULTS, help="where train_recipe.json and the curves go")
+    ap.add_argument("--quick", action="store_true",
+                    help="check that it runs: 40 training + 12 held-out frames, 1 epoch, work in a temporary "
+                    "folder (unless --work), results into the work folder (unless --results)")
     args = ap.parse_args()
+    if args.quick:
+        import tempfile
+
+        given = set(sys.argv[1:])
+        args.frames, args.heldout = 40, 12
+        args.train_args = (args.train_args + " --epochs 1").strip()
+        if "--work" not in given:
+            args.work = Path(tempfile.mkdtemp(prefix="bench_train_recipe."))
+        if "--results" not in given:
+            args.results = args.work
     w = args.work
     w.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
@@ -186,10 +201,10 @@ def main() -> None:
         and out["train_seconds"] <= 1200
         and out["peak_rss_mb"] <= 3072
     )
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "train_recipe.json").write_text(json.dumps(out, indent=2) + "\n")
+    args.results.mkdir(parents=True, exist_ok=True)
+    (args.results / "train_recipe.json").write_text(json.dumps(out, indent=2) + "\n")
     if (run / "results.png").is_file():
-        shutil.copyfile(run / "results.png", RESULTS / "train_recipe_curves.png")
+        shutil.copyfile(run / "results.png", args.results / "train_recipe_curves.png")
     print(json.dumps(out, indent=2))
 
 

@@ -30,7 +30,6 @@ from artuga.datasets.labels import (  # noqa: F401
     LABELS,
     OPTIONAL_COLUMNS,
     SPLITS,
-    boxes_xyxy,
     read_labels,
     resolve_image,
     write_labels,

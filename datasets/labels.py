@@ -124,7 +124,8 @@ def _parse(path: Path) -> tuple[LabelArrays, list[str], dict[str, list[str]]]:
             raise DataError(f"row {i + 2}: image {name!r} is listed twice", path)
         seen.add(name)
     for i, rel in enumerate(image):
-        resolve_image(path.parent, rel, path, i + 2)
+        if _leaves(rel):
+            resolve_image(path.parent, rel, path, i + 2)  # raises, naming the row
     if "split" in header:
         split = np.where(is_na(t["split"]), "train", np.array(t["split"], dtype=object)).astype(str)
         bad_split = ~np.isin(split, SPLITS)
@@ -200,8 +201,3 @@ def write_labels(path: str | Path, df: pd.DataFrame) -> None:
         out["objectness"] = obj.astype(int)
     with atomic_path(path) as tmp:
         out.to_csv(tmp, index=False, float_format="%.4f")
-
-
-def boxes_xyxy(df: pd.DataFrame) -> np.ndarray:
-    """(N, 4) float xyxy boxes of a labels frame; NaN rows for negatives."""
-    return df[BOX_COLUMNS].to_numpy(dtype=float)

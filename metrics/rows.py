@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from artuga.core.errors import DataError, UsageError
-from artuga.datasets.labels import LabelArrays, read_label_arrays, refuse_unlabelled
+from artuga.datasets.labels import BOX_COLUMNS, LabelArrays, read_label_arrays, refuse_unlabelled
 from artuga.datasets.predictions import PredictionArrays, read_prediction_arrays
 from artuga.metrics.detection import Prepared, evaluate_prepared
 from artuga.metrics.settings import EvalSettings
@@ -42,7 +42,7 @@ def metrics_row(labels: LabelArrays, predictions: PredictionArrays, settings: Ev
 def label_arrays(df: pd.DataFrame) -> LabelArrays:
     """LabelArrays of a ``read_labels`` frame (or a subset of its rows)."""
     source = df["source"].fillna("").astype(str).to_numpy() if "source" in df.columns else None
-    return LabelArrays(df["image"].astype(str).to_numpy(), df[["xmin", "ymin", "xmax", "ymax"]].to_numpy(float),
+    return LabelArrays(df["image"].astype(str).to_numpy(), df[BOX_COLUMNS].to_numpy(float),
                        df["objectness"].to_numpy(dtype=np.int64), df["split"].astype(str).to_numpy(), source)
 
 

@@ -25,7 +25,7 @@ from artuga.model.options import PredictOptions
 
 #: Images decoded at a time, in whole batches (the result does not depend on it).
 CHUNK = 1024
-DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
+DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", *BOX_COLUMNS]
 
 
 def load_detector(opts: PredictOptions) -> Detector:

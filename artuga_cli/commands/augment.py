@@ -63,6 +63,7 @@ def augment(
     from artuga.augment.compose import AugmentConfig
     from artuga.augment.fog import LIDAR_ENCODINGS
     from artuga.augment.ranges import parse_int, parse_modalities, parse_percent_range, parse_probability
+    from artuga.datasets.fused import CHANNELS
 
     p_h, p_v = parse_probability(hflip, "--hflip"), parse_probability(vflip, "--vflip")
     p_sp, p_drop = parse_probability(salt_pepper, "--salt-pepper"), parse_probability(drop_p, "--drop-p")
@@ -70,7 +71,7 @@ def augment(
     n_workers, seed_ = parse_int(workers, "--workers", 1), parse_int(seed, "--seed", 0)
     bright_range = None if brightness is None else parse_percent_range(brightness, "--brightness", -100, 1000)
     fog_range = None if fog is None else parse_percent_range(fog, "--fog", 0, 100)
-    drops = parse_modalities(drop, ("visual", "thermal", "lidar"), "--drop")
+    drops = parse_modalities(drop, CHANNELS, "--drop")
     if lidar_encoding not in (*LIDAR_ENCODINGS, "auto"):
         raise UsageError(f"--lidar-encoding must be one of {', '.join(LIDAR_ENCODINGS)}, auto "
                          f"(got {lidar_encoding!r})")

@@ -137,6 +137,7 @@ def evaluate_model(opts: ModelEvalOptions, settings: EvalSettings | None = None)
     """Run the conditions and write the output folder (see the module docstring)."""
     import numpy as np
     from artuga.core.io import atomic_dir, write_text_atomic
+    from artuga.datasets.labels import BOX_COLUMNS
     from artuga.datasets.predictions import write_predictions
     from artuga.metrics.plots import write_curves
     from artuga.metrics.rows import altitude_rows, label_arrays, metrics_row, prepare
@@ -174,7 +175,7 @@ def evaluate_model(opts: ModelEvalOptions, settings: EvalSettings | None = None)
     truth = label_arrays(ev.labels)
 
     picks = sample_rows(ev.labels, opts.samples)
-    gt = ev.labels[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64)
+    gt = ev.labels[BOX_COLUMNS].to_numpy(dtype=np.float64)
     rows: list[dict[str, Any]] = []
     preds_of = []
     samples: list[SampleRow] = []
