@@ -124,3 +124,16 @@ def test_unlabelled_images_are_refused_by_train_and_eval(cli, tmp_path, setup):
     code, _, err = cli("predict", "--model", ckpt, "--data", ds, "--out", tmp_path / "p.csv")
     assert code == 0, err
     assert len(pd.read_csv(tmp_path / "p.csv")) == 10
+
+
+def test_evaluation_library_as_documented(setup, tmp_path):
+    # docs/eval.md's Python API: options in (strings are fine), rows and an output folder out, nothing printed
+    from artuga.metrics.settings import EvalSettings
+    from artuga.model.evaluation import ModelEvalOptions, evaluate_model
+
+    ds, ckpt, _, _ = setup
+    res = evaluate_model(ModelEvalOptions(model=str(ckpt), data=str(ds), split="all", ablation=True, samples=0,
+                                          device="cpu", out=str(tmp_path / "abl")), EvalSettings(conf=0.5))
+    assert res.mode == "ablation" and [r["condition"] for r in res.rows][-1] == "All" and len(res.rows) == 7
+    assert res.payload["rows"][0]["n_images"] == 12 and res.out == tmp_path / "abl"
+    assert {"ablation.json", "ablation.md", "predictions/all.csv", "eval_run.json"} <= set(res.files)

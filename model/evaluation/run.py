@@ -123,9 +123,13 @@ def _markdown(rows: list[dict[str, Any]], paper: list[dict[str, Any]] | None, ti
 
 
 def _resolve(opts: ModelEvalOptions) -> tuple[ModelEvalOptions, bool]:
-    """Defaults that depend on the working folder: the latest run's checkpoint, ./dataset."""
+    """Defaults that depend on the working folder: the latest run's checkpoint, ./dataset (and str -> Path)."""
+    def path(p: Any) -> Path | None:
+        return None if p is None else Path(p)
+
     picked = opts.model is None
-    opts = replace(opts, model=latest_checkpoint() if picked else opts.model)
+    opts = replace(opts, model=latest_checkpoint() if picked else path(opts.model), data=path(opts.data),
+                   out=path(opts.out), altitude=path(opts.altitude))
     if opts.data is None:
         if not DEFAULT_DATA.is_dir():
             raise UsageError(f"no --data given and no ./{DEFAULT_DATA} folder (give --data DIR)")
