@@ -1,0 +1,1 @@
+"""Exchange formats: COCO detection JSON, YOLO txt, Pascal VOC XML, Label Studio pre-annotations."""

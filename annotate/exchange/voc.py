@@ -1,0 +1,150 @@
+"""Pascal VOC XML (docs/formats.md#exchange-formats): export and import.
+
+    out/
+      Annotations/<name>.xml       one per labelled image; a negative has no <object>
+      ImageSets/Main/<split>.txt   the image names of each split
+
+VOC's ``<bndbox>`` holds integer, 1-based, inclusive pixel indices (the VOC devkit's
+convention: the top-left pixel is (1, 1), and xmax is the last column the box covers). The
+continuous box [x0, x1) covers the 0-based columns x0 .. x1 - 1, i.e. the 1-based columns
+x0 + 1 .. x1, so export writes ``xmin = round(x0) + 1, xmax = round(x1)`` and import reads
+``x0 = xmin - 1, x1 = xmax`` (as detectron2's VOC loader does): a round trip moves a corner by
+at most half a pixel. ``<path>`` names the dataset's image; VOC has no place for the images
+themselves, so they are not copied. Unlabelled images are left out.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+from artuga.annotate.exchange.items import CATEGORY, Dataset, Item, write_imported
+from artuga.core.errors import DataError
+from artuga.core.io import atomic_dir
+
+
+def to_voc(box: np.ndarray, width: int, height: int) -> tuple[int, int, int, int]:
+    """Continuous xyxy -> VOC (xmin, ymin, xmax, ymax), 1-based inclusive, inside the image."""
+    x0, y0, x1, y1 = (float(v) for v in box)
+    xmin = min(max(math.floor(x0 + 0.5) + 1, 1), width)
+    ymin = min(max(math.floor(y0 + 0.5) + 1, 1), height)
+    return xmin, ymin, max(min(math.floor(x1 + 0.5), width), xmin), max(min(math.floor(y1 + 0.5), height), ymin)
+
+
+def from_voc(xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
+    """VOC 1-based inclusive corners -> continuous xyxy."""
+    return np.array([xmin - 1.0, ymin - 1.0, xmax, ymax])
+
+
+def _sub(parent: ET.Element, tag: str, text: Any = None) -> ET.Element:
+    el = ET.SubElement(parent, tag)
+    if text is not None:
+        el.text = str(text)
+    return el
+
+
+def to_xml(item: Item, image_path: Path) -> str:
+    root = ET.Element("annotation")
+    _sub(root, "folder", PurePosixPath(item.image).parent.as_posix())
+    _sub(root, "filename", PurePosixPath(item.image).name)
+    _sub(root, "path", str(image_path))
+    _sub(_sub(root, "source"), "database", "artuga")
+    size = _sub(root, "size")
+    for tag, v in (("width", item.width), ("height", item.height), ("depth", 3)):
+        _sub(size, tag, v)
+    _sub(root, "segmented", 0)
+    if item.objectness == 1 and item.box is not None:
+        obj = _sub(root, "object")
+        xmin, ymin, xmax, ymax = to_voc(item.box, item.width, item.height)
+        edge = xmin == 1 or ymin == 1 or xmax == item.width or ymax == item.height
+        for tag, v in (("name", CATEGORY), ("pose", "Unspecified"), ("truncated", int(edge)), ("difficult", 0)):
+            _sub(obj, tag, v)
+        bb = _sub(obj, "bndbox")
+        for tag, v in (("xmin", xmin), ("ymin", ymin), ("xmax", xmax), ("ymax", ymax)):
+            _sub(bb, tag, v)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def export_voc(ds: Dataset, out: str | Path, overwrite: bool = False) -> dict[str, Any]:
+    items = [it for it in ds.items if it.labelled]
+    splits: dict[str, list[str]] = {}
+    with atomic_dir(out, overwrite=overwrite) as tmp:
+        (tmp / "Annotations").mkdir()
+        (tmp / "ImageSets" / "Main").mkdir(parents=True)
+        for it in items:
+            name = PurePosixPath(it.image).with_suffix("").as_posix().removeprefix("images/")
+            target = tmp / "Annotations" / f"{name}.xml"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(to_xml(it, (ds.root / it.image).resolve()), encoding="utf-8")
+            splits.setdefault(it.split, []).append(name)
+        for split, names in splits.items():
+            (tmp / "ImageSets" / "Main" / f"{split}.txt").write_text("\n".join(names) + "\n", encoding="utf-8")
+    pos = sum(it.objectness == 1 for it in items)
+    return {"images": len(items), "positives": pos, "negatives": len(items) - pos,
+            "unlabelled_skipped": len(ds.items) - len(items)}
+
+
+def _int(el: ET.Element | None, tag: str, path: Path, what: str) -> float:
+    node = None if el is None else el.find(tag)
+    try:
+        return float(node.text)  # type: ignore[union-attr, arg-type]
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise DataError(f"{what}: <{tag}> is missing or not a number", path) from exc
+
+
+def read_xml(path: Path, ds: Dataset) -> tuple[Item, int, np.ndarray | None, str | None]:
+    """(dataset item, objectness, box, class name) of one VOC file; DataError naming it otherwise."""
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise DataError(f"not a VOC XML file ({exc})", path) from exc
+    filename = root.findtext("filename") or f"{path.stem}.png"
+    folder = root.findtext("folder") or ""
+    item = ds.match(f"{folder}/{filename}" if folder else filename) or ds.match(filename) or ds.match(path.stem)
+    if item is None:
+        raise DataError(f"<filename> {filename!r} is not an image of the dataset ({ds.root / 'labels.csv'})", path)
+    size = root.find("size")
+    if size is not None and size.find("width") is not None:
+        w, h = _int(size, "width", path, "<size>"), _int(size, "height", path, "<size>")
+        if (w, h) != (item.width, item.height):
+            raise DataError(f"<size> is {w:g}x{h:g} but the dataset's images are {item.width}x{item.height}", path)
+    objects = root.findall("object")
+    if len(objects) > 1:
+        raise DataError("object 2: a second box (the marker is one object per image)", path)
+    if not objects:
+        return item, 0, None, None
+    bb = objects[0].find("bndbox")
+    corners = [_int(bb, t, path, "object 1 <bndbox>") for t in ("xmin", "ymin", "xmax", "ymax")]
+    if not (1 <= corners[0] <= corners[2] <= item.width and 1 <= corners[1] <= corners[3] <= item.height):
+        raise DataError(f"object 1: <bndbox> {corners} is not inside the 1..{item.width} x 1..{item.height} "
+                        "image (VOC corners are 1-based and inclusive)", path)
+    return item, 1, from_voc(*corners), objects[0].findtext("name") or ""
+
+
+def import_voc(ds: Dataset, src: str | Path) -> dict[str, Any]:
+    """Set the labels of the images the VOC files name (validated first: nothing is written on an error).
+    Every object must carry the same class name (the dataset has one class)."""
+    src = Path(src)
+    if not src.exists():
+        raise DataError("not found", src)
+    folder = src / "Annotations" if (src / "Annotations").is_dir() else src
+    files = sorted(folder.rglob("*.xml")) if folder.is_dir() else [folder]
+    if not files:
+        raise DataError("no VOC files (*.xml)", folder)
+    labels: dict[str, tuple[int, np.ndarray | None]] = {}
+    classes: dict[str, Path] = {}
+    for path in files:
+        item, obj, box, name = read_xml(path, ds)
+        if item.image in labels:
+            raise DataError(f"a second VOC file for {item.image}", path)
+        if name is not None:
+            classes.setdefault(name, path)
+            if len(classes) > 1:
+                raise DataError(f"object 1: class {name!r}, but {classes[next(iter(classes))]} has "
+                                f"{next(iter(classes))!r} (the dataset has one class, {CATEGORY})", path)
+        labels[item.image] = (obj, box)
+    return write_imported(ds, labels, str(src))

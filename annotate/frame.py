@@ -1,0 +1,169 @@
+"""Find the ArTuga marker in one frame's three sensors and carry every finding into the visual camera.
+
+- visual: the marker's ArUco ids (the seam's ``visual_pose``), a pose by PnP;
+- LiDAR: the retro-reflective pattern and the pad plane (``lidar_search``), started from the
+  visual pose when there is one and from every pad-sized patch of high returns;
+- thermal: the five heaters in their asymmetric layout (the seam's ``detect_thermal``), searched
+  around each pose the other two sensors found, else over the whole image (``thermal_search``).
+
+Each pose becomes a :class:`~artuga.annotate.evidence.Finding` in the visual camera frame
+through calibration.yaml (``T_visual_lidar``, ``T_visual_thermal``). Reading the files is
+here too, so that a missing or unreadable sensor file is one DataError naming it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from artuga.annotate import lidar_search
+from artuga.annotate import marker_seam as ms
+from artuga.annotate.evidence import Finding
+from artuga.core.errors import DataError
+from artuga.datasets.capture import CaptureLayout
+from artuga.fusion.calibration import Calibration
+
+MAX_RMS_PX = 2.5  # a camera pose whose reprojection error exceeds this is not used
+SAME_POSE_M = 0.05
+
+
+@dataclass
+class FrameData:
+    """One frame's sensor data: visual (H, W[, 3]) uint8, thermal (h, w) float kelvin (None without a
+    thermal camera), LiDAR points (N, 3) and intensity (N,)."""
+
+    frame: str
+    visual: np.ndarray
+    thermal: np.ndarray | None
+    xyz: np.ndarray
+    intensity: np.ndarray
+
+
+@dataclass
+class Search:
+    """What each sensor found (``notes``: one line per sensor) and the findings themselves."""
+
+    findings: list[Finding] = field(default_factory=list)
+    notes: dict[str, str] = field(default_factory=dict)
+
+
+def missing_error(path: Path, what: str, where: str) -> DataError:
+    """The one message for a sensor file a frame lacks."""
+    return DataError(f"{where}{what} is missing (every frame needs its visual, thermal and LiDAR files)", path)
+
+
+def _image(path: Path, what: str, where: str) -> np.ndarray:
+    if not path.is_file():
+        raise missing_error(path, what, where)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise DataError(f"{where}{what} cannot be decoded", path)
+    return img
+
+
+def read_frame(layout: CaptureLayout, frame: str, calib: Calibration, where: str = "") -> FrameData:
+    """Read a frame's three files; ``where`` (e.g. 'frames.csv row 7: ') prefixes the error message."""
+    from artuga.fusion.clouds import read_cloud
+
+    vpath = layout.visual(frame)
+    visual = _image(vpath, "visual image", where)
+    if visual.dtype == np.uint16:
+        visual = (visual >> 8).astype(np.uint8)
+    if visual.shape[:2] != (calib.visual.height, calib.visual.width):
+        raise DataError(f"{where}visual image is {visual.shape[1]}x{visual.shape[0]}, calibration.yaml says "
+                        f"{calib.visual.width}x{calib.visual.height}", vpath)
+    thermal = None
+    if calib.thermal is not None:
+        img = _image(layout.thermal(frame), "thermal image", where)
+        img = img[..., 0] if img.ndim == 3 else img
+        thermal = img.astype(np.float64) / 100.0 if img.dtype == np.uint16 else img.astype(np.float64)
+    lpath = layout.lidar(frame)
+    if not lpath.is_file():
+        raise missing_error(lpath, "LiDAR cloud", where)
+    try:
+        cloud = read_cloud(lpath)
+    except DataError as exc:
+        raise DataError(f"{where}{str(exc).split(': ', 1)[-1]}", lpath) from exc
+    intensity = cloud.intensity if cloud.intensity is not None else np.zeros(len(cloud.xyz))
+    return FrameData(frame, visual, thermal, np.asarray(cloud.xyz, np.float64), np.asarray(intensity, np.float64))
+
+
+def _quality(rms_px: float) -> float:
+    """A camera pose's quality from its reprojection RMS: 1 up to 0.5 px, 0 at MAX_RMS_PX."""
+    return float(np.clip(1.0 - (rms_px - 0.5) / (MAX_RMS_PX - 0.5), 0.0, 1.0))
+
+
+def _visual(data: FrameData, calib: Calibration, out: Search) -> None:
+    fit, ids, reason = ms.visual_pose(data.visual, calib.visual)
+    if fit is None:
+        out.notes["visual"] = f"not found: {reason}"
+        return
+    if fit.rms_px > MAX_RMS_PX:
+        out.notes["visual"] = f"not used: ArUco pose fits poorly (RMS {fit.rms_px:.2f} px)"
+        return
+    kind = "visual" if ms.OUTER_ID in ids else "visual_inner"
+    detail = f"ArUco id{'s' if len(ids) > 1 else ''} {'+'.join(map(str, ids))}, RMS {fit.rms_px:.2f} px"
+    out.findings.append(Finding(kind, fit.T_cam_pad, _quality(fit.rms_px), detail))
+    out.notes["visual"] = detail
+
+
+def _lidar(data: FrameData, calib: Calibration, out: Search) -> None:
+    T_lv = ms.invert(calib.T_visual_lidar)
+    guesses = tuple(T_lv @ f.T_visual_pad for f in out.findings)
+    found = lidar_search.search(data.xyz, data.intensity, guesses)
+    good = [f for f in found if f.score >= lidar_search.MIN_SCORE]
+    if not good:
+        best = f" (best pattern agreement {found[0].score:.2f}, needs {lidar_search.MIN_SCORE:.2f})" if found else ""
+        out.notes["lidar"] = f"not found: no pad pattern in the retro-reflective returns{best}"
+        return
+    notes = []
+    for f in good[:3]:
+        q = float(np.clip((f.score - 0.84) / 0.08, 0.0, 1.0))  # a pad scores 0.92-0.98
+        detail = f"pattern {f.score:.2f} on {f.n_points} returns"
+        out.findings.append(Finding("lidar", calib.T_visual_lidar @ f.T_lidar_pad, q, detail))
+        notes.append(detail)
+    out.notes["lidar"] = "; ".join(notes)
+
+
+def _thermal(data: FrameData, calib: Calibration, out: Search) -> None:
+    if data.thermal is None or calib.thermal is None or calib.T_visual_thermal is None:
+        out.notes["thermal"] = "no thermal camera in calibration.yaml"
+        return
+    T_tv = ms.invert(calib.T_visual_thermal)
+    guesses: list[np.ndarray] = []
+    for f in out.findings:
+        if not any(np.linalg.norm(f.T_visual_pad[:3, 3] - g[:3, 3]) < SAME_POSE_M for g in guesses):
+            guesses.append(f.T_visual_pad)
+    fits, reason = [], "no pose from the other sensors to search around"
+    if guesses:
+        for T in guesses:
+            fit, reason = ms.detect_thermal(data.thermal, calib.thermal, T_tv @ T)
+            if fit is not None and not any(np.linalg.norm(fit.T_cam_pad[:3, 3] - g.T_cam_pad[:3, 3]) < SAME_POSE_M
+                                           for g in fits):
+                fits.append(fit)
+    else:
+        from artuga.annotate.thermal_search import search_heaters
+
+        fit, reason = search_heaters(data.thermal, calib.thermal)
+        fits = [fit] if fit is not None else []
+    notes = []
+    for fit in fits:
+        if fit.rms_px > MAX_RMS_PX:
+            notes.append(f"not used: heater pose fits poorly (RMS {fit.rms_px:.2f} px)")
+            continue
+        detail = f"5 heaters, RMS {fit.rms_px:.2f} px"
+        out.findings.append(Finding("thermal", calib.T_visual_thermal @ fit.T_cam_pad, _quality(fit.rms_px),
+                                    detail))
+        notes.append(detail)
+    out.notes["thermal"] = "; ".join(notes) if notes else f"not found: {reason}"
+
+
+def find_marker(data: FrameData, calib: Calibration) -> Search:
+    """Every finding of the pad in the frame's sensors, as poses in the visual camera frame."""
+    out = Search()
+    _visual(data, calib, out)
+    _lidar(data, calib, out)
+    _thermal(data, calib, out)
+    return out
