@@ -10,37 +10,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from artuga.annotate.evidence import decide
 from artuga.annotate.frame import FrameData, find_marker, missing_error, read_frame
+from artuga.annotate.options import AutoOptions
 from artuga.annotate.records import ANNOTATIONS, VIEWS, write_outputs
 from artuga.annotate.views import render_strip
-from artuga.core.errors import DataError, OutputError, UsageError
+from artuga.core.errors import DataError, OutputError
 from artuga.core.io import atomic_dir
 from artuga.datasets.capture import CaptureLayout
 from artuga.fusion.calibration import Calibration, load_calibration
 
 AUTO_JSON_KEYS = ("capture", "frames", "positives", "negatives", "auto_accepted", "needs_review", "empty",
                   "found_by", "seconds", "seconds_per_frame", "workers")
-
-
-@dataclass(frozen=True)
-class AutoOptions:
-    """Options of ``annotate auto`` (the CLI's defaults are these)."""
-
-    min_confidence: float = 0.9
-    workers: int = 1
-    overwrite: bool = False
-
-    def check(self) -> None:
-        if not 0.0 <= self.min_confidence <= 1.0:
-            raise UsageError(f"--min-confidence must be within 0..1 (got {self.min_confidence})")
-        if self.workers < 1:
-            raise UsageError("--workers must be at least 1")
 
 
 def capture_frames(root: Path) -> list[str]:

@@ -32,6 +32,8 @@ COMMAND_MODULES = [
     "artuga.commands.calibrate",
     "artuga.commands.project",
     "artuga.commands.fuse",
+    "artuga.commands.annotate",
+    "artuga.commands.stats",
     "artuga.commands.augment",
     "artuga.commands.train",
     "artuga.commands.predict",

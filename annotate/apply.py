@@ -1,0 +1,97 @@
+"""`artuga annotate apply`: a person's decisions (edits.csv) into annotations.csv and ground_truth.csv.
+
+edits.csv (docs/formats.md#edits): ``frame,decision,xmin,ymin,xmax,ymax``, one row per decided
+frame; ``decision`` is
+
+- ``accept``: the proposal is right (its box for a positive, nothing for a negative);
+- ``reject``: there is no marker to label in this frame (a negative);
+- ``correct``: the marker is in this box (a positive; continuous visual pixels of the raw image).
+
+Decided frames get status ``reviewed`` and their decision; every edit is checked before
+anything is written (unknown frames, a frame twice, a missing or inverted box, a box outside
+the image), and both files are rewritten under temporary names.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from artuga.annotate.records import ANNOTATIONS, BOX, DECISIONS, read_annotations, write_outputs
+from artuga.core.errors import DataError
+
+EDIT_COLUMNS = ["frame", "decision", *BOX]
+
+
+def read_edits(path: Path, known: set[str], width: int, height: int) -> dict[str, tuple[str, np.ndarray | None]]:
+    """frame -> (decision, box for 'correct'); DataError naming the file and row."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise DataError("file not found", path) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot read ({exc})", path) from exc
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in ("frame", "decision") if c not in (reader.fieldnames or [])]
+    if missing:
+        raise DataError(f"missing columns {missing} (need {','.join(EDIT_COLUMNS)})", path)
+    out: dict[str, tuple[str, np.ndarray | None]] = {}
+    for line, row in enumerate(reader, start=2):
+        frame, decision = (row.get("frame") or "").strip(), (row.get("decision") or "").strip()
+        if frame not in known:
+            raise DataError(f"row {line}: frame {frame!r} is not in {ANNOTATIONS}", path)
+        if frame in out:
+            raise DataError(f"row {line}: frame {frame!r} is decided twice", path)
+        if decision not in DECISIONS:
+            raise DataError(f"row {line}: decision must be accept, reject or correct, got {decision!r}", path)
+        box = None
+        if decision == "correct":
+            try:
+                box = np.array([float(row.get(c) or "nan") for c in BOX])
+            except ValueError as exc:
+                raise DataError(f"row {line}: the corrected box is not four numbers", path) from exc
+            if not (np.isfinite(box).all() and box[0] < box[2] and box[1] < box[3]):
+                raise DataError(f"row {line}: correct needs xmin < xmax and ymin < ymax", path)
+            clipped = np.clip(box, 0.0, [width, height, width, height])
+            if clipped[2] - clipped[0] < 1 or clipped[3] - clipped[1] < 1:
+                raise DataError(f"row {line}: the corrected box is outside the {width}x{height} image", path)
+            box = clipped
+        out[frame] = (decision, box)
+    return out
+
+
+def apply_edits(capture: str | Path, edits: str | Path) -> dict[str, Any]:
+    """Apply ``edits`` to the capture's annotations; returns counts."""
+    from artuga.datasets.capture import CaptureLayout
+    from artuga.fusion.calibration import load_calibration
+
+    root = Path(capture)
+    if not root.is_dir():
+        raise DataError("capture folder not found", root)
+    rows = read_annotations(root / ANNOTATIONS)
+    layout = CaptureLayout(root)
+    if not layout.calibration.is_file():
+        raise DataError("calibration.yaml not found", root)
+    cam = load_calibration(layout.calibration).visual
+    decided = read_edits(Path(edits), {r["frame"] for r in rows}, cam.width, cam.height)
+    for r in rows:
+        if r["frame"] not in decided:
+            continue
+        decision, box = decided[r["frame"]]
+        if decision == "reject":
+            r["objectness"], box = 0, None
+        elif decision == "correct":
+            r["objectness"] = 1
+        elif r["objectness"] == 1:
+            box = np.array([r[c] for c in BOX], float)
+        values = box if box is not None else np.full(4, np.nan)
+        r.update({c: float(v) for c, v in zip(BOX, values, strict=True)})
+        r["status"], r["decision"] = "reviewed", decision
+    write_outputs(root, rows)
+    left = sum(r["status"] == "needs-review" for r in rows)
+    by = {d: sum(v[0] == d for v in decided.values()) for d in DECISIONS}
+    return {"capture": str(root), "applied": len(decided), **by, "needs_review_left": left,
+            "positives": sum(r["objectness"] == 1 and r["status"] != "needs-review" for r in rows)}
