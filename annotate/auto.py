@@ -96,20 +96,32 @@ def _work(job: tuple[int, str]) -> dict[str, Any]:
     return frame_row(data, _WORKER["calib"], _WORKER["min_confidence"], _WORKER["views"])
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: AutoOptions,
           listed: bool, views: Path) -> Iterator[dict[str, Any]]:
-    init = (str(root), calib, options.min_confidence, listed, str(views))
-    if options.workers <= 1 or len(jobs) < 2:
-        _init_worker(*init)
-        yield from map(_work, jobs)
-        return
-    import multiprocessing
+    """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each: the
+    LiDAR plane fits then give the same bits whatever the number of workers (a multi-threaded BLAS sums in
+    another order, and a return on a threshold can fall either side)."""
+    import os
     from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
 
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with ProcessPoolExecutor(options.workers, mp_context=ctx, initializer=_init_worker, initargs=init) as pool:
+    init = (str(root), calib, options.min_confidence, listed, str(views))
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})  # read by the spawned children when they import numpy
+    pool = ProcessPoolExecutor(options.workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                               initargs=init)
+    try:
         yield from pool.map(_work, jobs, chunksize=2)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:

@@ -96,8 +96,8 @@ def write_imported(ds: Dataset, labels: dict[str, tuple[int, np.ndarray | None]]
 
     df = ds.labels.copy()
     index = {rel: i for i, rel in enumerate(df["image"])}
-    boxes = df[BOX_COLUMNS].to_numpy(dtype=float)
-    obj = df["objectness"].to_numpy(dtype=float)
+    boxes = df[BOX_COLUMNS].to_numpy(dtype=float, copy=True)
+    obj = df["objectness"].to_numpy(dtype=float, copy=True)
     for rel, (o, box) in labels.items():
         i = index[rel]
         obj[i] = o
