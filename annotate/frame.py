@@ -127,6 +127,17 @@ def _lidar(data: FrameData, calib: Calibration, out: Search) -> None:
     out.notes["lidar"] = "; ".join(notes)
 
 
+def heaters_in_view(T_thermal_pad: np.ndarray, cam) -> bool:
+    """True when all five heaters of a pad at this pose project into the thermal image, give or take one
+    heater's width (a heater cut by the border still shows)."""
+    pts = ms.apply(T_thermal_pad, ms.heater_object_points())
+    if (pts[:, 2] <= 0.05).any():
+        return False
+    uv = ms.project(cam, pts)
+    m = float(cam.K[0, 0]) * ms.HEATER_SIZE / float(pts[:, 2].min())
+    return bool(((uv >= -m) & (uv <= [cam.width - 1 + m, cam.height - 1 + m])).all())
+
+
 def _thermal(data: FrameData, calib: Calibration, out: Search) -> None:
     if data.thermal is None or calib.thermal is None or calib.T_visual_thermal is None:
         out.notes["thermal"] = "no thermal camera in calibration.yaml"
@@ -139,6 +150,9 @@ def _thermal(data: FrameData, calib: Calibration, out: Search) -> None:
     fits, reason = [], "no pose from the other sensors to search around"
     if guesses:
         for T in guesses:
+            if not heaters_in_view(T_tv @ T, calib.thermal):
+                reason = "the heaters are not all in the thermal image"
+                continue
             fit, reason = ms.detect_thermal(data.thermal, calib.thermal, T_tv @ T)
             if fit is not None and not any(np.linalg.norm(fit.T_cam_pad[:3, 3] - g.T_cam_pad[:3, 3]) < SAME_POSE_M
                                            for g in fits):

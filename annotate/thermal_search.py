@@ -61,12 +61,16 @@ def hot_spots(temp: np.ndarray, cam: CameraModel) -> np.ndarray:
             cx, cy = (float((win * xx).sum() / w), float((win * yy).sum() / w)) if w > 0 else (float(x), float(y))
             # back to full-resolution pixel coordinates (pixel centres at integers)
             spots.append(((cx + 0.5) * f - 0.5, (cy + 0.5) * f - 0.5, s, float(top[y, x])))
-    spots.sort(key=lambda t: -t[3])
-    kept: list[tuple[float, float, float, float]] = []
-    for sp_ in spots:  # one spot per heater: the strongest of the scales that see it
-        if all(np.hypot(sp_[0] - k_[0], sp_[1] - k_[1]) > 0.6 * max(sp_[2], k_[2]) for k_ in kept):
-            kept.append(sp_)
-    return np.array([k_[:3] for k_ in kept[:MAX_SPOTS]], float).reshape(-1, 3)
+    arr = np.array(sorted(spots, key=lambda t: -t[3]), float).reshape(-1, 4)
+    kept: list[int] = []
+    for i in range(len(arr)):  # one spot per heater: the strongest of the scales that see it
+        if len(kept) == MAX_SPOTS:
+            break
+        k = arr[kept]
+        apart = np.hypot(k[:, 0] - arr[i, 0], k[:, 1] - arr[i, 1]) > 0.6 * np.maximum(k[:, 2], arr[i, 2])
+        if apart.all():
+            kept.append(i)
+    return arr[kept, :3]
 
 
 def layout_candidates(pts: np.ndarray) -> list[tuple[int, int, int, int, int]]:
