@@ -8,13 +8,15 @@ coordinates (docs/formats.md#conventions): never the bounding box of the pattern
 Rules (docs/annotate.md#how-a-frame-is-decided):
 
 - two findings *agree* when their boxes differ by at most ``max(AGREE_PX, AGREE_REL * size)``
-  in every coordinate (size: the square root of the box area); findings whose pad lies
-  outside the visual image agree when their projected pad corners do;
+  in every coordinate (size: the square root of the box area) and their unclipped pad corners
+  by at most AGREE_REL of the pad's projected size (LOOSE_REL for the inner ArUco marker);
+  findings whose pad lies outside the visual image agree when their projected corners do;
 - the consensus is the group of agreeing findings (one per sensor) with the highest
   confidence ``1 - prod(1 - weight_s * quality_s)``; its box is the one of its most precise
   sensor (visual on the outer ArUco marker, then LiDAR, thermal, visual on the inner marker);
 - the frame is positive when the consensus pad has at least MIN_VISIBLE_FRACTION of its area
-  in the image, or covers that share of the image (the dataset's labelling rule);
+  in the image, or covers that share of the image (the dataset's labelling rule); when the
+  consensus' findings disagree on that, the most precise positive one is proposed for review;
 - ``auto-accepted``: positive with confidence >= min_confidence, no contradicting finding in
   the image and not at the visibility threshold; ``empty``: no finding puts the pad in the
   image; everything else ``needs-review``, with the reason.
@@ -124,10 +126,22 @@ def tolerance(box: np.ndarray | None, kind: str) -> float:
     return max(AGREE_PX, rel * float(np.sqrt((box[2] - box[0]) * (box[3] - box[1]))))
 
 
+def pad_size_px(T_visual_pad: np.ndarray, cam: CameraModel) -> float:
+    """Square root of the projected pad top's area (unclipped), pixels; inf when it is behind the camera."""
+    uv = projected_outline(T_visual_pad, cam)
+    return float("inf") if uv is None else float(np.sqrt(abs(cv2.contourArea(uv.astype(np.float32)))))
+
+
 def _agree(fa: Finding, ba: np.ndarray | None, fb: Finding, bb: np.ndarray | None, cam: CameraModel) -> bool:
+    """The clipped boxes agree, and so do the unclipped pad corners (relative to the pad's projected size):
+    near the ground both boxes are the whole image however far apart the two poses put the pad."""
+    corners = corner_spread(fa.T_visual_pad, fb.T_visual_pad, cam)
     if ba is None and bb is None:
-        return corner_spread(fa.T_visual_pad, fb.T_visual_pad, cam) <= OUT_OF_VIEW_AGREE * cam.width
-    return box_spread(ba, bb) <= max(tolerance(ba, fa.kind), tolerance(bb, fb.kind))
+        return corners <= OUT_OF_VIEW_AGREE * cam.width
+    rel = max(LOOSE_REL.get(fa.kind, AGREE_REL), LOOSE_REL.get(fb.kind, AGREE_REL))
+    size = min(pad_size_px(fa.T_visual_pad, cam), pad_size_px(fb.T_visual_pad, cam))
+    return box_spread(ba, bb) <= max(tolerance(ba, fa.kind), tolerance(bb, fb.kind)) and \
+        corners <= max(AGREE_PX, rel * size)
 
 
 def confidence(findings: list[Finding]) -> float:
@@ -162,21 +176,28 @@ def decide(findings: list[Finding], cam: CameraModel, min_confidence: float,
     best = max(groups, key=lambda g: (confidence([findings[k] for k in g]), len(g)))
     members = [findings[k] for k in best]
     conf = confidence(members)
+    def is_positive(k: int) -> bool:
+        return measured[k][0] is not None and (measured[k][1] >= min_visible or measured[k][2] >= min_visible)
+
+    reasons: list[str] = []
     lead = min(best, key=lambda k: PRECISION_ORDER.index(findings[k].kind))
+    says_positive = [k for k in best if is_positive(k)]
+    if says_positive and len(says_positive) < len(best):  # propose the box, and let a person decide
+        reasons.append("the agreeing sensors disagree on whether enough of the marker is in view")
+        lead = min(says_positive, key=lambda k: PRECISION_ORDER.index(findings[k].kind))
     box, visible, cover = measured[lead]
+    positive = is_positive(lead)
     sensors = tuple(s for s in SENSORS if any(f.sensor == s for f in members))
     in_group = set(best)
     spread = max((box_spread(boxes[a], boxes[b]) for a in best for b in best if a < b), default=0.0)
     others = [k for k in range(len(findings)) if k not in in_group and boxes[k] is not None
               and not _agree(findings[k], boxes[k], findings[lead], box, cam)]
-    reasons: list[str] = []
     for k in others:
         f = findings[k]
         reasons.append(f"{f.sensor} puts the marker elsewhere ({box_spread(boxes[k], box):.0f} px away: {f.detail})")
-    positive = box is not None and (visible >= min_visible or cover >= min_visible)
     pose = findings[lead].T_visual_pad
     if not positive:
-        if others:
+        if others or reasons:
             return Decision("needs-review", 0, None, 1.0 - conf, sensors, spread, visible, reasons, pose)
         why = "the marker is outside the visual image" if box is None else \
             f"only {visible:.0%} of the marker is in view (the rule is {min_visible:.0%})"
@@ -187,8 +208,9 @@ def decide(findings: list[Finding], cam: CameraModel, min_confidence: float,
     if abs(visible - min_visible) < BORDER_MARGIN and cover < min_visible + BORDER_MARGIN:
         reasons.append(f"{visible:.0%} of the marker is in view, at the {min_visible:.0%} rule")
     if len(members) == 1:
-        missing = [s for s in SENSORS if s != members[0].sensor]
-        reasons.append(f"only {members[0].sensor} found the marker ({' and '.join(missing)} did not)")
+        silent = [s for s in SENSORS if not any(f.sensor == s for f in findings)]
+        reasons.append(f"only {members[0].sensor} supports this box" +
+                       (f" ({' and '.join(silent)} found no marker)" if silent else ""))
     if conf < min_confidence:
         reasons.append(f"confidence {conf:.2f} is below {min_confidence:.2f}")
     status = "needs-review" if reasons else "auto-accepted"

@@ -66,10 +66,11 @@ def card(row: dict[str, Any], strip: bytes, width: int, height: int) -> str:
     inputs = "".join(f'<input type="number" step="0.1" name="{c}" value="{v}" title="{c}">'
                      for c, v in zip(BOX, values, strict=True))
     decided = f" (decision: {esc(row['decision'])})" if row.get("decision") else ""
+    spread = f"{row['spread_px']:.1f} px" if np.isfinite(row["spread_px"]) else "-"
     return (f'<div class="card" data-frame="{esc(row["frame"])}"><div><b>{esc(row["frame"])}</b> '
             f'<span class="status {esc(status)}">{esc(status)}</span>{decided} {label}, confidence '
-            f'{conf:.2f}, agreeing: {esc(row["sensors"] or "none")}, spread '
-            f'{row["spread_px"]:.1f} px, {row["visible"]:.0%} of the marker in view</div>'
+            f'{conf:.2f}, agreeing: {esc(row["sensors"] or "none")}, spread {spread}, '
+            f'{row["visible"]:.0%} of the marker in view</div>'
             f'<ul class="why">{why}</ul>'
             f'<div class="strip"><img alt="visual, thermal and LiDAR views of {esc(row["frame"])}" '
             f'src="{data_uri(strip, "image/jpeg")}">{_boxes_html(box, width, height)}</div>'

@@ -141,7 +141,8 @@ def test_two_agreeing_sensors_are_accepted_one_is_reviewed():
     box = evidence.box_and_visibility(T, cam)[0]
     assert np.allclose(d.box, box) and d.confidence == pytest.approx(1 - 0.2 * 0.3)
     one = evidence.decide(two[1:], cam, 0.9)
-    assert one.status == "needs-review" and "only lidar" in one.reasons[0]
+    assert one.status == "needs-review"
+    assert one.reasons[0] == "only lidar supports this box (visual and thermal found no marker)"
 
 
 def test_disagreeing_finding_in_view_is_flagged():

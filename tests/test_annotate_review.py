@@ -143,3 +143,19 @@ def test_bad_edits_change_nothing(annotated, tmp_path, cli, content, message):  
     assert str(edits) in " ".join(err.split()) and message in " ".join(err.split())
     assert [(cap / n).read_bytes() for n in ("annotations.csv", "ground_truth.csv")] == before
     assert not list(cap.glob(".*partial*"))
+
+
+def _browser() -> str | None:
+    return next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+
+
+@pytest.mark.skipif(_browser() is None, reason="no headless browser on this machine (none is installed for it)")
+def test_review_page_opens_in_a_headless_browser(annotated, tmp_path):  # noqa: F811
+    import subprocess
+
+    from artuga.annotate.review import build_review
+
+    build_review(annotated[0], tmp_path / "review.html")
+    dom = subprocess.run([_browser(), "--headless", "--disable-gpu", "--no-sandbox", "--dump-dom",
+                          (tmp_path / "review.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
+    assert dom.count('class="card"') == 12
