@@ -3,8 +3,8 @@
 the review page, a person's edits, the exchange formats (COCO, YOLO, Pascal VOC, Label Studio)
 and dataset statistics.
 
-May import artuga.core, artuga.datasets, artuga.fusion and artuga.metrics (and, through the one
-seam ``artuga.annotate.marker_seam``, the marker definition and its detectors); never the command
-layer. The one box format inside is float xyxy in continuous pixels (docs/formats.md#conventions);
+May import artuga.core, artuga.geometry (the marker's one definition, the camera model and
+projector), artuga.fusion (the marker detectors), artuga.datasets and artuga.metrics; never the
+command layer. The one box format inside is float xyxy in continuous pixels (docs/formats.md#conventions);
 each exchange module converts at its edge.
 """

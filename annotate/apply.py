@@ -66,7 +66,7 @@ def read_edits(path: Path, known: set[str], width: int, height: int) -> dict[str
 def apply_edits(capture: str | Path, edits: str | Path) -> dict[str, Any]:
     """Apply ``edits`` to the capture's annotations; returns counts."""
     from artuga.datasets.capture import CaptureLayout
-    from artuga.fusion.calibration import load_calibration
+    from artuga.geometry.calibration import load_calibration
 
     root = Path(capture)
     if not root.is_dir():

@@ -22,7 +22,7 @@ from artuga.annotate.views import render_strip
 from artuga.core.errors import DataError, OutputError
 from artuga.core.io import atomic_dir
 from artuga.datasets.capture import CaptureLayout
-from artuga.fusion.calibration import Calibration, load_calibration
+from artuga.geometry.calibration import Calibration, load_calibration
 
 AUTO_JSON_KEYS = ("capture", "frames", "positives", "negatives", "auto_accepted", "needs_review", "empty",
                   "found_by", "seconds", "seconds_per_frame", "workers")
@@ -30,7 +30,7 @@ AUTO_JSON_KEYS = ("capture", "frames", "positives", "negatives", "auto_accepted"
 
 def capture_frames(root: Path) -> list[str]:
     """The capture's frames in order (frames.csv, else visual/*.png), through the capture reader."""
-    from artuga.fusion.fuse import list_frames  # the capture listing (moves to datasets/capture.py, issue 11)
+    from artuga.datasets.capture import list_frames
 
     frames, _ = list_frames(root)
     return frames

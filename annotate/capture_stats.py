@@ -15,7 +15,7 @@ SAMPLE_FRAMES = 200
 def _sensor_samples(layout, frames: list[str]) -> dict[str, Any]:
     """Per-sensor statistics over up to SAMPLE_FRAMES evenly spaced frames that have the file."""
     import cv2
-    from artuga.fusion.clouds import read_cloud
+    from artuga.datasets.clouds import read_cloud
 
     pick = frames if len(frames) <= SAMPLE_FRAMES else [frames[int(i)] for i in
                                                         np.linspace(0, len(frames) - 1, SAMPLE_FRAMES)]
@@ -47,9 +47,8 @@ def _sensor_samples(layout, frames: list[str]) -> dict[str, Any]:
 
 def capture_stats(capture: str | Path) -> dict[str, Any]:
     from artuga.annotate.records import ANNOTATIONS, read_annotations
-    from artuga.datasets.capture import CaptureLayout
-    from artuga.fusion.calibration import load_calibration
-    from artuga.fusion.fuse import list_frames, read_ground_truth  # the capture readers (issue 11 moves them)
+    from artuga.datasets.capture import CaptureLayout, list_frames, read_ground_truth
+    from artuga.geometry.calibration import load_calibration
 
     root = Path(capture)
     if not root.is_dir():

@@ -14,7 +14,7 @@ Rules (docs/annotate.md#how-a-frame-is-decided):
 - the consensus is the group of agreeing findings (one per sensor) with the highest
   confidence ``1 - prod(1 - weight_s * quality_s)``; its box is the one of its most precise
   sensor (visual on the outer ArUco marker, then LiDAR, thermal, visual on the inner marker);
-- the frame is positive when the consensus pad has at least MIN_VISIBLE_FRACTION of its area
+- the frame is positive when the consensus pad has at least POSITIVE_MIN_FRACTION of its area
   in the image, or covers that share of the image (the dataset's labelling rule); when the
   consensus' findings disagree on that, the most precise positive one is proposed for review;
 - ``auto-accepted``: positive with confidence >= min_confidence, no contradicting finding in
@@ -28,8 +28,11 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from artuga.annotate import marker_seam as ms
-from artuga.fusion.calibration import CameraModel
+from artuga.datasets.synth.generate import POSITIVE_MIN_FRACTION
+from artuga.geometry import marker
+from artuga.geometry.camera import CameraModel
+from artuga.geometry.projection import pixel_box
+from artuga.geometry.se3 import apply
 
 SENSORS = ("visual", "thermal", "lidar")
 AGREE_PX = 4.0
@@ -78,34 +81,37 @@ class Decision:
 
 
 def projected_outline(T_visual_pad: np.ndarray, cam: CameraModel) -> np.ndarray | None:
-    """(M, 2) continuous-pixel outline of the pad top, or None when part of it is behind the camera."""
-    pts = ms.apply(T_visual_pad, ms.pad_outline())
+    """(M, 2) OpenCV pixels (centres at integers) of the pad top's edge, or None when part of it is behind
+    the camera."""
+    pts = apply(T_visual_pad, marker.marker_outline())
     if (pts[:, 2] <= 0.05).any():
         return None
-    return ms.project(cam, pts) + 0.5  # OpenCV puts pixel c's centre at c; continuous coordinates at c + 0.5
+    return cam.project(pts)
 
 
 def box_and_visibility(T_visual_pad: np.ndarray, cam: CameraModel) -> tuple[np.ndarray | None, float, float]:
-    """(clipped xyxy box or None, share of the pad's area in the image, share of the image it covers)."""
+    """(the marker's box, clipped, or None; share of the pad's area in the image; share of the image it covers).
+
+    The box is geometry's ``pixel_box`` of the projected pad-top edge, as the simulator's ground truth.
+    """
     uv = projected_outline(T_visual_pad, cam)
     if uv is None:
         return None, 0.0, 0.0
     W, H = cam.width, cam.height
-    poly = uv.astype(np.float32)
+    box = pixel_box(uv, W, H)
+    poly = (uv + 0.5).astype(np.float32)  # continuous coordinates, where the image is [0, W] x [0, H]
     full = abs(cv2.contourArea(poly))
     clip = np.array([[0, 0], [W, 0], [W, H], [0, H]], np.float32)
     inter, _ = cv2.intersectConvexConvex(cv2.convexHull(poly), clip)
-    x0, y0 = np.clip(uv.min(0), 0, [W, H])
-    x1, y1 = np.clip(uv.max(0), 0, [W, H])
-    if x1 - x0 < 1 or y1 - y0 < 1 or inter <= 0:
+    if box is None or inter <= 0:
         return None, 0.0, 0.0
-    return np.array([x0, y0, x1, y1], float), float(inter / max(full, 1e-9)), float(inter / (W * H))
+    return box, float(inter / max(full, 1e-9)), float(inter / (W * H))
 
 
 def corner_spread(a: np.ndarray, b: np.ndarray, cam: CameraModel) -> float:
     """Largest pixel distance between the projected pad corners of two poses (any quarter turn)."""
-    ca = ms.project(cam, ms.apply(a, ms.pad_corners()))
-    cb = ms.project(cam, ms.apply(b, ms.pad_corners()))
+    ca = cam.project(apply(a, marker.marker_outline(per_edge=1)))
+    cb = cam.project(apply(b, marker.marker_outline(per_edge=1)))
     return float(min(np.linalg.norm(ca - np.roll(cb, k, axis=0), axis=1).max() for k in range(4)))
 
 
@@ -166,7 +172,7 @@ def _groups(findings: list[Finding], boxes: list[np.ndarray | None], cam: Camera
 
 
 def decide(findings: list[Finding], cam: CameraModel, min_confidence: float,
-           min_visible: float = ms.MIN_VISIBLE_FRACTION) -> Decision:
+           min_visible: float = POSITIVE_MIN_FRACTION) -> Decision:
     """The label of a frame from its findings (see the module docstring for the rules)."""
     if not findings:
         return Decision("empty", 0, None, 1.0, reasons=["no sensor found the marker"])

@@ -1,10 +1,14 @@
 """Find the ArTuga marker in one frame's three sensors and carry every finding into the visual camera.
 
-- visual: the marker's ArUco ids (the seam's ``visual_pose``), a pose by PnP;
+- visual: the marker's ArUco ids (:func:`visual_pose`: the calibration detector
+  ``artuga.fusion.marker_visual.detect_visual``, else ``detect_aruco(at_border=True)``), a pose by PnP;
 - LiDAR: the retro-reflective pattern and the pad plane (``lidar_search``), started from the
   visual pose when there is one and from every pad-sized patch of high returns;
-- thermal: the five heaters in their asymmetric layout (the seam's ``detect_thermal``), searched
-  around each pose the other two sensors found, else over the whole image (``thermal_search``).
+- thermal: the five heaters in their asymmetric layout (``artuga.fusion.marker_thermal.detect_thermal``),
+  searched around each pose the other two sensors found, else over the whole image (``thermal_search``).
+
+The marker is ``artuga.geometry.marker``, the one definition the simulator and the extrinsic
+calibration use.
 
 Each pose becomes a :class:`~artuga.annotate.evidence.Finding` in the visual camera frame
 through calibration.yaml (``T_visual_lidar``, ``T_visual_thermal``). Reading the files is
@@ -19,11 +23,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 from artuga.annotate import lidar_search
-from artuga.annotate import marker_seam as ms
 from artuga.annotate.evidence import Finding
 from artuga.core.errors import DataError
 from artuga.datasets.capture import CaptureLayout
-from artuga.fusion.calibration import Calibration
+from artuga.fusion.marker_pose import CameraFit, solve_camera_pose
+from artuga.fusion.marker_thermal import detect_thermal
+from artuga.fusion.marker_visual import detect_aruco, detect_visual
+from artuga.geometry import marker
+from artuga.geometry.calibration import Calibration
+from artuga.geometry.camera import CameraModel
+from artuga.geometry.se3 import apply, invert
 
 MAX_RMS_PX = 2.5  # a camera pose whose reprojection error exceeds this is not used
 SAME_POSE_M = 0.05
@@ -65,7 +74,7 @@ def _image(path: Path, what: str, where: str) -> np.ndarray:
 
 def read_frame(layout: CaptureLayout, frame: str, calib: Calibration, where: str = "") -> FrameData:
     """Read a frame's three files; ``where`` (e.g. 'frames.csv row 7: ') prefixes the error message."""
-    from artuga.fusion.clouds import read_cloud
+    from artuga.datasets.clouds import read_cloud
 
     vpath = layout.visual(frame)
     visual = _image(vpath, "visual image", where)
@@ -95,22 +104,43 @@ def _quality(rms_px: float) -> float:
     return float(np.clip(1.0 - (rms_px - 0.5) / (MAX_RMS_PX - 0.5), 0.0, 1.0))
 
 
+def visual_pose(image: np.ndarray, cam: CameraModel) -> tuple[CameraFit | None, tuple[int, ...], str]:
+    """Pad pose in the visual camera from the marker's ArUco ids: (fit, the ids it rests on, reason when None).
+
+    The calibration detector (outer id, pose refined on the pattern's edges) first; else every id
+    of the marker found, markers touching the image border included, down to the small inner
+    marker alone (four corners: a looser pose, enough for a box).
+    """
+    fit, _ = detect_visual(image, cam)
+    if fit is not None:
+        return fit, (marker.OUTER_ID,), ""
+    corners = detect_aruco(image, at_border=True)
+    if not corners:
+        return None, (), "no ArUco marker of the pad in the visual image"
+    table = marker.aruco_object_points()
+    ids = tuple(sorted(corners))
+    fit = solve_camera_pose(np.concatenate([table[i] for i in ids]), np.concatenate([corners[i] for i in ids]), cam)
+    if fit is None:
+        return None, (), f"visual PnP on ArUco ids {ids} failed"
+    return fit, ids, ""
+
+
 def _visual(data: FrameData, calib: Calibration, out: Search) -> None:
-    fit, ids, reason = ms.visual_pose(data.visual, calib.visual)
+    fit, ids, reason = visual_pose(data.visual, calib.visual)
     if fit is None:
         out.notes["visual"] = f"not found: {reason}"
         return
     if fit.rms_px > MAX_RMS_PX:
         out.notes["visual"] = f"not used: ArUco pose fits poorly (RMS {fit.rms_px:.2f} px)"
         return
-    kind = "visual" if ms.OUTER_ID in ids else "visual_inner"
+    kind = "visual" if marker.OUTER_ID in ids else "visual_inner"
     detail = f"ArUco id{'s' if len(ids) > 1 else ''} {'+'.join(map(str, ids))}, RMS {fit.rms_px:.2f} px"
     out.findings.append(Finding(kind, fit.T_cam_pad, _quality(fit.rms_px), detail))
     out.notes["visual"] = detail
 
 
 def _lidar(data: FrameData, calib: Calibration, out: Search) -> None:
-    T_lv = ms.invert(calib.T_visual_lidar)
+    T_lv = invert(calib.T_visual_lidar)
     guesses = tuple(T_lv @ f.T_visual_pad for f in out.findings)
     found = lidar_search.search(data.xyz, data.intensity, guesses)
     good = [f for f in found if f.score >= lidar_search.MIN_SCORE]
@@ -130,11 +160,11 @@ def _lidar(data: FrameData, calib: Calibration, out: Search) -> None:
 def heaters_in_view(T_thermal_pad: np.ndarray, cam) -> bool:
     """True when all five heaters of a pad at this pose project into the thermal image, give or take one
     heater's width (a heater cut by the border still shows)."""
-    pts = ms.apply(T_thermal_pad, ms.heater_object_points())
+    pts = apply(T_thermal_pad, marker.heater_object_points())
     if (pts[:, 2] <= 0.05).any():
         return False
-    uv = ms.project(cam, pts)
-    m = float(cam.K[0, 0]) * ms.HEATER_SIZE / float(pts[:, 2].min())
+    uv = cam.project(pts)
+    m = float(cam.K[0, 0]) * marker.HEATER_SIZE / float(pts[:, 2].min())
     return bool(((uv >= -m) & (uv <= [cam.width - 1 + m, cam.height - 1 + m])).all())
 
 
@@ -142,7 +172,7 @@ def _thermal(data: FrameData, calib: Calibration, out: Search) -> None:
     if data.thermal is None or calib.thermal is None or calib.T_visual_thermal is None:
         out.notes["thermal"] = "no thermal camera in calibration.yaml"
         return
-    T_tv = ms.invert(calib.T_visual_thermal)
+    T_tv = invert(calib.T_visual_thermal)
     guesses: list[np.ndarray] = []
     for f in out.findings:
         if not any(np.linalg.norm(f.T_visual_pad[:3, 3] - g[:3, 3]) < SAME_POSE_M for g in guesses):
@@ -153,7 +183,7 @@ def _thermal(data: FrameData, calib: Calibration, out: Search) -> None:
             if not heaters_in_view(T_tv @ T, calib.thermal):
                 reason = "the heaters are not all in the thermal image"
                 continue
-            fit, reason = ms.detect_thermal(data.thermal, calib.thermal, T_tv @ T)
+            fit, reason = detect_thermal(data.thermal, calib.thermal, T_tv @ T)
             if fit is not None and not any(np.linalg.norm(fit.T_cam_pad[:3, 3] - g.T_cam_pad[:3, 3]) < SAME_POSE_M
                                            for g in fits):
                 fits.append(fit)

@@ -4,7 +4,8 @@ The pad's white field and ring are retro-reflective: in the cloud they are a fla
 square patch of high-intensity returns with the ArUco pattern's dark cells cut out of it.
 Candidates are the connected patches of high returns (voxel-thinned, then linked within
 CLUSTER_EPS_M) of a pad-like extent; each gives a starting pose (the patch's plane, centre
-and minimum-area-rectangle axes) for the detector of the seam (``fit_lidar``: plane refit,
+and minimum-area-rectangle axes) for the extrinsics' LiDAR detector
+(``artuga.fusion.marker_lidar.fit_lidar``: plane refit,
 in-plane pose by matching the reflectivity map). A pose is then *scored*: the share of the
 returns on the pad top whose high/low intensity agrees with the pad's reflectivity map, best
 of the four quarter turns. A true pad scores about 0.95; look-alikes (road markings, signs,
@@ -20,7 +21,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from artuga.annotate import marker_seam as ms
+from artuga.fusion.marker_lidar import HIGH_INTENSITY, fit_lidar
+from artuga.geometry import marker
+from artuga.geometry.se3 import apply, invert, rigid
 
 CLUSTER_EPS_M = 0.2  # high returns closer than this belong to one patch
 VOXEL_M = 0.05  # patches are found on one return per voxel
@@ -45,8 +48,8 @@ class LidarFinding:
 
 def _high_map_blurred() -> np.ndarray:
     if "map" not in _CACHE:
-        sigma = _SCORE_BLUR_M / (ms.PAD_SIZE / MAP_TEXELS)
-        _CACHE["map"] = cv2.GaussianBlur(ms.high_map(MAP_TEXELS), (0, 0), sigma)
+        sigma = _SCORE_BLUR_M / (marker.PAD_SIZE / MAP_TEXELS)
+        _CACHE["map"] = cv2.GaussianBlur(marker.retroreflective_map(MAP_TEXELS), (0, 0), sigma)
     return _CACHE["map"]
 
 
@@ -55,7 +58,7 @@ _CACHE: dict[str, np.ndarray] = {}
 
 def _quarter_turn(k: int) -> np.ndarray:
     c, s = round(math.cos(k * math.pi / 2)), round(math.sin(k * math.pi / 2))
-    return ms.rigid(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], float), np.zeros(3))
+    return rigid(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], float), np.zeros(3))
 
 
 def pattern_score(T_lidar_pad: np.ndarray, xyz: np.ndarray, intensity: np.ndarray) -> tuple[float, int, np.ndarray]:
@@ -65,18 +68,18 @@ def pattern_score(T_lidar_pad: np.ndarray, xyz: np.ndarray, intensity: np.ndarra
     pad square; it agrees when it is high (intensity > HIGH_INTENSITY) exactly where the pad's
     reflectivity map is retro-reflective.
     """
-    p = ms.apply(ms.invert(T_lidar_pad), xyz)
-    on = (np.abs(p[:, 2] - ms.PAD_HEIGHT) < ON_PLANE_M) & (np.abs(p[:, :2]).max(1) < ms.PAD_SIZE / 2)
+    p = apply(invert(T_lidar_pad), xyz)
+    on = (np.abs(p[:, 2] - marker.PAD_HEIGHT) < ON_PLANE_M) & (np.abs(p[:, :2]).max(1) < marker.PAD_SIZE / 2)
     n = int(on.sum())
     if n == 0:
         return 0.0, 0, T_lidar_pad
-    xy, high = p[on, :2], intensity[on] > ms.HIGH_INTENSITY
+    xy, high = p[on, :2], intensity[on] > HIGH_INTENSITY
     best = (-1.0, T_lidar_pad)
     img = _high_map_blurred()
     for k in range(4):
         R = _quarter_turn(k)
         q = xy @ R[:2, :2]  # pad coordinates in the frame turned by k quarter turns
-        col, row = ms.pad_texel_coords(q[:, 0], q[:, 1], MAP_TEXELS)
+        col, row = marker.pad_texel_coords(q[:, 0], q[:, 1], MAP_TEXELS)
         m = cv2.remap(img, col.reshape(1, -1), row.reshape(1, -1), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).ravel()
         s = float(np.mean(high == (m > 0.5)))
@@ -91,7 +94,7 @@ def high_patches(xyz: np.ndarray, intensity: np.ndarray) -> list[np.ndarray]:
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    pts = xyz[intensity > ms.HIGH_INTENSITY]
+    pts = xyz[intensity > HIGH_INTENSITY]
     if len(pts) < MIN_PATCH_POINTS:
         return []
     keys = np.floor(pts / VOXEL_M).astype(np.int64)
@@ -117,7 +120,7 @@ def patch_guess(pts: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     a = math.radians(ang)
     ax = math.cos(a) * e1 + math.sin(a) * e2
     centre = c + rx * e1 + ry * e2
-    return ms.rigid(np.stack([ax, np.cross(n, ax), n], 1), centre - ms.PAD_HEIGHT * n), (float(w), float(h))
+    return rigid(np.stack([ax, np.cross(n, ax), n], 1), centre - marker.PAD_HEIGHT * n), (float(w), float(h))
 
 
 def merged_patch_guesses(pts: np.ndarray, seeds: int = 3) -> list[np.ndarray]:
@@ -130,16 +133,16 @@ def merged_patch_guesses(pts: np.ndarray, seeds: int = 3) -> list[np.ndarray]:
     _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
     q = np.stack([(pts - c) @ vt[0], (pts - c) @ vt[1]], 1)
     tree = cKDTree(q)
-    density = np.array([len(n) for n in tree.query_ball_point(q[:: max(1, len(q) // 400)], 0.4 * ms.PAD_SIZE)])
+    density = np.array([len(n) for n in tree.query_ball_point(q[:: max(1, len(q) // 400)], 0.4 * marker.PAD_SIZE)])
     spots = q[:: max(1, len(q) // 400)]
     out: list[np.ndarray] = []
     taken: list[np.ndarray] = []
     for k in np.argsort(-density):
         if len(out) == seeds:
             break
-        if any(np.linalg.norm(spots[k] - t) < ms.PAD_SIZE for t in taken):
+        if any(np.linalg.norm(spots[k] - t) < marker.PAD_SIZE for t in taken):
             continue
-        local = pts[np.linalg.norm(q - spots[k], axis=1) < 0.55 * ms.PAD_SIZE]
+        local = pts[np.linalg.norm(q - spots[k], axis=1) < 0.55 * marker.PAD_SIZE]
         if len(local) >= MIN_PATCH_POINTS:
             taken.append(spots[k])
             out.append(patch_guess(local)[0])
@@ -148,17 +151,17 @@ def merged_patch_guesses(pts: np.ndarray, seeds: int = 3) -> list[np.ndarray]:
 
 def _near(xyz: np.ndarray, intensity: np.ndarray, T_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The returns within 1.2 pad sizes of the guessed pad centre, thinned to MAX_FIT_POINTS."""
-    centre = T_guess[:3, 3] + ms.PAD_HEIGHT * T_guess[:3, 2]
-    idx = np.flatnonzero(np.linalg.norm(xyz - centre, axis=1) < 1.2 * ms.PAD_SIZE)
+    centre = T_guess[:3, 3] + marker.PAD_HEIGHT * T_guess[:3, 2]
+    idx = np.flatnonzero(np.linalg.norm(xyz - centre, axis=1) < 1.2 * marker.PAD_SIZE)
     if len(idx) > MAX_FIT_POINTS:
         idx = idx[:: int(math.ceil(len(idx) / MAX_FIT_POINTS))]
     return xyz[idx], intensity[idx]
 
 
 def fit_from_guess(xyz: np.ndarray, intensity: np.ndarray, T_guess: np.ndarray) -> LidarFinding | None:
-    """Refine a guessed pad pose on the cloud (the seam's fit_lidar) and score it; None when the fit fails."""
+    """Refine a guessed pad pose on the cloud (``fit_lidar``) and score it; None when the fit fails."""
     pts, inten = _near(xyz, intensity, T_guess)
-    fit, _ = ms.fit_lidar(pts, inten, T_guess)
+    fit, _ = fit_lidar(pts, inten, T_guess)
     if fit is None:
         return None
     score, n, T = pattern_score(fit.T_lidar_pad, pts, inten)
@@ -174,7 +177,7 @@ def search(xyz: np.ndarray, intensity: np.ndarray, guesses: tuple[np.ndarray, ..
     found: list[LidarFinding] = []
 
     def covered(T: np.ndarray) -> bool:
-        return any(f.score >= MIN_SCORE and np.linalg.norm(f.T_lidar_pad[:3, 3] - T[:3, 3]) < 0.5 * ms.PAD_SIZE
+        return any(f.score >= MIN_SCORE and np.linalg.norm(f.T_lidar_pad[:3, 3] - T[:3, 3]) < 0.5 * marker.PAD_SIZE
                    for f in found)
 
     def fit(T: np.ndarray) -> None:

@@ -12,8 +12,8 @@ whose findings agree (``|``-separated); ``visual``/``thermal``/``lidar`` what ea
 ``reason`` why the frame was flagged (``;``-separated); ``decision`` what a person decided
 (accept, reject, correct; empty until then).
 
-ground_truth.csv gets a row for every frame that is decided (auto-accepted, empty, reviewed);
-a frame that needs review has no row, so it stays unlabelled until a person decides.
+ground_truth.csv gets a row for every frame: its current label (for a frame that needs review,
+the proposal, until a person decides); annotations.csv says which frames those are.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ ANNOTATION_COLUMNS = ["frame", "status", "objectness", "xmin", "ymin", "xmax", "
                       "spread_px", "visible", "visual", "thermal", "lidar", "reason", "decision"]
 BOX = ["xmin", "ymin", "xmax", "ymax"]
 STATUSES = ("auto-accepted", "needs-review", "empty", "reviewed")
-DECIDED = ("auto-accepted", "empty", "reviewed")
 DECISIONS = ("accept", "reject", "correct")
 
 
@@ -63,11 +62,9 @@ def annotations_text(rows: list[dict[str, Any]]) -> str:
 
 
 def ground_truth_text(rows: list[dict[str, Any]]) -> str:
-    """ground_truth.csv text: one row per decided frame (boxes rounded to 1/1000 px like the simulator's)."""
+    """ground_truth.csv text: one row per frame (boxes rounded to 1/1000 px like the simulator's)."""
     out = []
     for r in rows:
-        if r["status"] not in DECIDED:
-            continue
         if int(r["objectness"]) == 1:
             out.append({"frame": r["frame"], **{k: round(float(r[k]), 3) for k in BOX}, "objectness": 1})
         else:

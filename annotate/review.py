@@ -95,7 +95,7 @@ def _strip(root: Path, frame: str, calib) -> bytes:
 def build_review(capture: str | Path, out: str | Path) -> dict[str, Any]:
     """Write the review page of ``capture`` to ``out``; returns counts per status."""
     from artuga.datasets.capture import CaptureLayout
-    from artuga.fusion.calibration import load_calibration
+    from artuga.geometry.calibration import load_calibration
 
     root = Path(capture)
     if not root.is_dir():

@@ -17,7 +17,7 @@ from artuga.metrics.boxes import paired_iou
 
 
 def score_annotations(rows: list[dict[str, Any]], truth: dict[str, tuple[np.ndarray, int]]) -> dict[str, Any]:
-    """rows: annotations.csv rows; truth: frame -> (box (4,), objectness) (fusion.fuse.read_ground_truth)."""
+    """rows: annotations.csv rows; truth: frame -> (box (4,), objectness), as datasets.capture.read_ground_truth."""
     pos_iou, neg_empty, wrong_unflagged, accepted_pos, review = [], [], [], 0, 0
     for r in rows:
         box, obj = truth[r["frame"]]

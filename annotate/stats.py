@@ -78,7 +78,7 @@ def _capture_altitudes(source: Any) -> dict[str, float]:
     frames = Path(str(source)) / "frames.csv"
     if not frames.is_file():
         return {}
-    from artuga.fusion.fuse import list_frames  # the capture listing (moves to datasets/capture.py, issue 11)
+    from artuga.datasets.capture import list_frames
 
     try:
         return list_frames(Path(str(source)))[1]

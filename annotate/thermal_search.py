@@ -5,10 +5,10 @@ around). Heaters are small hot squares (HEATER_SIZE) whose image size depends on
 distance: for each of a few distances, a white top-hat (temperature minus its morphological
 opening with a kernel a little larger than a heater) keeps the compact hot spots and drops
 hot areas larger than a heater (sun-heated plates, engines, people). The strongest spots
-are then tried five at a time in the marker's asymmetric layout (the seam's ``order_heaters``)
+are then tried five at a time in the marker's asymmetric layout (``order_heaters``)
 and posed by PnP; a set is the pad only when the pose reprojects its five heaters within
 MAX_RMS_PX and puts the pad at the distance the spots' size implies. The pose is then refined
-by the seam's guided detector (``detect_thermal``).
+by the guided detector of ``artuga.fusion.marker_thermal`` (``detect_thermal``).
 
 Shapes: ``temp`` (H, W) float kelvin.
 """
@@ -19,8 +19,10 @@ import itertools
 
 import cv2
 import numpy as np
-from artuga.annotate import marker_seam as ms
-from artuga.fusion.calibration import CameraModel
+from artuga.fusion.marker_pose import CameraFit, solve_camera_pose
+from artuga.fusion.marker_thermal import detect_thermal, order_heaters
+from artuga.geometry import marker
+from artuga.geometry.camera import CameraModel
 
 DEPTHS_M = (0.8, 1.6, 3.2, 6.4, 12.8)  # distances at which hot spots are looked for
 MIN_CONTRAST_K = 2.0
@@ -42,7 +44,7 @@ def hot_spots(temp: np.ndarray, cam: CameraModel) -> np.ndarray:
     fx = float(cam.K[0, 0])
     spots: list[tuple[float, float, float, float]] = []
     for depth in DEPTHS_M:
-        s = fx * ms.HEATER_SIZE / depth
+        s = fx * marker.HEATER_SIZE / depth
         if s < 2.0 or s > min(img.shape) / 4:
             continue
         f = max(1.0, s / SPOT_PX)
@@ -103,29 +105,29 @@ def layout_candidates(pts: np.ndarray) -> list[tuple[int, int, int, int, int]]:
     return out
 
 
-def search_heaters(temp: np.ndarray, cam: CameraModel) -> tuple[ms.CameraFit | None, str]:
+def search_heaters(temp: np.ndarray, cam: CameraModel) -> tuple[CameraFit | None, str]:
     """The pad pose in the thermal camera from a five-heater layout anywhere in the image; (fit, reason)."""
     spots = hot_spots(temp, cam)
     if len(spots) < 5:
         return None, f"{len(spots)} compact hot spots in the thermal image (the pad has 5 heaters)"
-    obj = ms.heater_object_points()
+    obj = marker.heater_object_points()
     fx = float(cam.K[0, 0])
-    best: ms.CameraFit | None = None
+    best: CameraFit | None = None
     for combo in set(layout_candidates(spots[:, :2])):
-        orders = ms.order_heaters(spots[list(combo), :2])
+        orders = order_heaters(spots[list(combo), :2])
         if orders is None:
             continue
         size = float(np.median(spots[list(combo), 2]))
         for order in orders:
-            fit = ms.solve_camera_pose(obj, order, cam)
+            fit = solve_camera_pose(obj, order, cam)
             if fit is None or fit.rms_px > MAX_RMS_PX:
                 continue
-            implied = fx * ms.HEATER_SIZE / max(float(fit.T_cam_pad[2, 3]), 1e-3)
+            implied = fx * marker.HEATER_SIZE / max(float(fit.T_cam_pad[2, 3]), 1e-3)
             if not 1 / SIZE_RATIO <= implied / size <= SIZE_RATIO:
                 continue
             if best is None or fit.rms_px < best.rms_px:
                 best = fit
     if best is None:
         return None, "no five hot spots in the heaters' layout"
-    refined, _ = ms.detect_thermal(temp, cam, best.T_cam_pad)
+    refined, _ = detect_thermal(temp, cam, best.T_cam_pad)
     return (refined if refined is not None else best), ""

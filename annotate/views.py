@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from artuga.annotate import marker_seam as ms
-from artuga.fusion.calibration import Calibration
+from artuga.geometry import marker
+from artuga.geometry.calibration import Calibration
+from artuga.geometry.se3 import apply, invert
 
 PANEL_WIDTH = 240
 JPEG_QUALITY = 75
@@ -35,13 +36,14 @@ def _plane(calib: Calibration, xyz: np.ndarray, pose: np.ndarray | None, frame: 
     """(n, d) of the plane n . X = d (visual camera frame, d > 0) the thermal panel is registered on."""
     if pose is not None:
         n = pose[:3, 2]
-        d = float(n @ ms.apply(pose, np.array([[0.0, 0.0, ms.PAD_HEIGHT]]))[0])
+        d = float(n @ apply(pose, np.array([[0.0, 0.0, marker.PAD_HEIGHT]]))[0])
         if d < 0:
             n, d = -n, -d
         return n, d
-    from artuga.fusion.fuse import fit_plane, frame_seed
+    from artuga.fusion.frame import frame_seed
+    from artuga.fusion.register import fit_plane
 
-    pts = ms.apply(calib.T_visual_lidar, xyz) if len(xyz) else np.zeros((0, 3))
+    pts = apply(calib.T_visual_lidar, xyz) if len(xyz) else np.zeros((0, 3))
     plane = fit_plane(pts[pts[:, 2] > 0.05], frame_seed(frame))
     if plane is not None:  # fit_plane: n . p + d = 0 with d > 0 -> (-n) . p = d
         return -plane[0], float(plane[1])
@@ -55,7 +57,7 @@ def thermal_panel(temp: np.ndarray, calib: Calibration, plane: tuple[np.ndarray,
     lo, hi = np.percentile(temp, [1, 99])
     norm = np.clip((temp - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
     colour = cv2.applyColorMap(norm, cv2.COLORMAP_INFERNO)
-    T_tv = ms.invert(calib.T_visual_thermal)
+    T_tv = invert(calib.T_visual_thermal)
     n, d = plane
     Hn = T_tv[:3, :3] + np.outer(T_tv[:3, 3], n) / d  # visual normalised coords -> thermal, on the plane
     s = size[0] / calib.visual.width
@@ -67,7 +69,7 @@ def thermal_panel(temp: np.ndarray, calib: Calibration, plane: tuple[np.ndarray,
 
 def lidar_panel(base: np.ndarray, xyz: np.ndarray, intensity: np.ndarray, calib: Calibration) -> np.ndarray:
     """(h, w, 3) uint8: the LiDAR returns projected into the visual camera, over the dimmed ``base``."""
-    from artuga.fusion.projection import project_cloud
+    from artuga.geometry.projection import project_cloud
 
     h, w = base.shape[:2]
     out = (base.astype(np.float32) * 0.35).astype(np.uint8)

@@ -34,8 +34,8 @@ def run_seed(seed: int, frames: int, workers: int) -> dict:
     from artuga.annotate.records import ANNOTATIONS, read_annotations
     from artuga.annotate.review import build_review
     from artuga.annotate.scoring import score_annotations
+    from artuga.datasets.capture import read_ground_truth
     from artuga.datasets.synth.generate import SynthConfig, generate_capture
-    from artuga.fusion.fuse import read_ground_truth
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_annotate_"))
     try:

@@ -31,7 +31,7 @@ def annotated(raw_capture, tmp_path_factory):
     """(capture auto-annotated with its ground truth removed, the removed truth, the run's summary)."""
     from artuga.annotate.auto import annotate_capture
     from artuga.annotate.options import AutoOptions
-    from artuga.fusion.fuse import read_ground_truth
+    from artuga.datasets.capture import read_ground_truth
 
     cap = tmp_path_factory.mktemp("annotate") / "cap"
     shutil.copytree(raw_capture, cap)

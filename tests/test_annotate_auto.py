@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 from annotate_fixtures import annotated, raw_capture  # noqa: F401 (fixtures)
 from artuga.annotate import evidence, lidar_search
-from artuga.annotate import marker_seam as ms
+from artuga.annotate.frame import visual_pose
 from artuga.annotate.records import ANNOTATION_COLUMNS, VIEWS, read_annotations
 from artuga.annotate.scoring import score_annotations
-from artuga.fusion.fuse import read_ground_truth
+from artuga.datasets.capture import read_ground_truth
+from artuga.geometry import marker
+from artuga.geometry.se3 import apply, rigid
 
 
 def test_labels_the_capture_again(annotated):  # noqa: F811
@@ -27,10 +29,10 @@ def test_labels_the_capture_again(annotated):  # noqa: F811
     assert score["wrong_not_flagged"] == []
     assert summary["frames"] == len(rows) and summary["auto_accepted"] + summary["needs_review"] + \
         summary["empty"] == len(rows)
-    # ground_truth.csv: the capture's format (fuse's reader takes it), decided frames only, same boxes
+    # ground_truth.csv: the capture's format (the capture reader takes it), every frame, the same labels
     gt = read_ground_truth(cap)
-    decided = {r["frame"] for r in rows if r["status"] != "needs-review"}
-    assert set(gt) == decided
+    assert set(gt) == {r["frame"] for r in rows}
+    assert all(gt[r["frame"]][1] == r["objectness"] for r in rows)
     for r in rows:
         if r["frame"] in gt and r["objectness"] == 1:
             assert np.allclose(gt[r["frame"]][0], [r["xmin"], r["ymin"], r["xmax"], r["ymax"]], atol=1e-3)
@@ -124,7 +126,7 @@ def _pose(x: float, y: float, alt: float, yaw_deg: float = 20.0) -> np.ndarray:
 
     p = Pose(x, y, alt, yaw_deg, 0.0, 0.0)
     R, C = p.rotation(), p.centre()
-    return ms.rigid(R.T, -R.T @ C)
+    return rigid(R.T, -R.T @ C)
 
 
 def _moved(T: np.ndarray, dx_m: float) -> np.ndarray:
@@ -166,7 +168,7 @@ def test_the_box_is_the_whole_marker_and_clipped():
     cam = _cam()
     T = _pose(0.0, 0.0, 4.0, yaw_deg=0.0)
     box, visible, cover = evidence.box_and_visibility(T, cam)
-    side_px = cam.K[0, 0] * ms.PAD_SIZE / (4.0 - ms.PAD_HEIGHT)  # the pad top, not the ArUco pattern
+    side_px = cam.K[0, 0] * marker.PAD_SIZE / (4.0 - marker.PAD_HEIGHT)  # the pad top, not the ArUco pattern
     assert box[2] - box[0] == pytest.approx(side_px, rel=0.02) and visible == pytest.approx(1.0)
     low = evidence.box_and_visibility(_pose(0.0, 0.0, 0.6), cam)
     assert np.allclose(low[0], [0, 0, cam.width, cam.height]) and low[2] == pytest.approx(1.0)
@@ -179,7 +181,7 @@ def test_lookalike_aruco_is_not_the_marker():
     img = np.full((cam.height, cam.width), 200, np.uint8)
     pattern = cv2.aruco.generateImageMarker(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_5X5_50), 17, 140)
     img[200:340, 300:440] = pattern
-    fit, ids, reason = ms.visual_pose(img, cam)
+    fit, ids, reason = visual_pose(img, cam)
     assert fit is None and "no ArUco marker of the pad" in reason
 
 
@@ -187,16 +189,16 @@ def _pad_cloud(pattern: bool, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Returns on a pad-sized square 5 m below a LiDAR (pad frame = LiDAR frame shifted), intensity from
     the pad's reflectivity map (pattern) or uniformly retro-reflective (a look-alike sheet), plus ground."""
     xy = rng.uniform(-1.5, 1.5, (6000, 2))
-    on = np.abs(xy).max(1) < ms.PAD_SIZE / 2
+    on = np.abs(xy).max(1) < marker.PAD_SIZE / 2
     n = 512
-    col, row = ms.pad_texel_coords(xy[:, 0], xy[:, 1], n)
-    high = ms.high_map(n)[np.clip(row.astype(int), 0, n - 1), np.clip(col.astype(int), 0, n - 1)] > 0.5
+    col, row = marker.pad_texel_coords(xy[:, 0], xy[:, 1], n)
+    high = marker.retroreflective_map(n)[np.clip(row.astype(int), 0, n - 1), np.clip(col.astype(int), 0, n - 1)] > 0.5
     if not pattern:
         high = np.abs(xy).max(1) < 0.56
     inten = np.where(on & high, 200.0, 30.0)
-    z = np.where(on, ms.PAD_HEIGHT, 0.0)
-    T = ms.rigid(np.diag([1.0, -1.0, -1.0]), [0.2, -0.1, 5.0])  # the pad seen from 5 m above
-    xyz = ms.apply(T, np.column_stack([xy, z])) + rng.normal(0, 0.005, (len(xy), 3))
+    z = np.where(on, marker.PAD_HEIGHT, 0.0)
+    T = rigid(np.diag([1.0, -1.0, -1.0]), [0.2, -0.1, 5.0])  # the pad seen from 5 m above
+    xyz = apply(T, np.column_stack([xy, z])) + rng.normal(0, 0.005, (len(xy), 3))
     return xyz, inten, T
 
 

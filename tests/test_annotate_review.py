@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from annotate_fixtures import annotated, raw_capture  # noqa: F401 (fixtures)
 from artuga.annotate.records import VIEWS, read_annotations
-from artuga.fusion.fuse import read_ground_truth
+from artuga.datasets.capture import read_ground_truth
 
 
 class Page(HTMLParser):

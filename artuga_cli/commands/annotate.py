@@ -20,7 +20,8 @@ _AUTO = AutoOptions()
 HELP = {
     "auto": "Label every frame of a capture from the marker's three signatures (ArUco ids, heater layout, LiDAR "
             "reflectivity pattern), cross-checked through calibration.yaml; writes ground_truth.csv and "
-            "annotations.csv. Frames that need review get no ground-truth row until a person decides.",
+            "annotations.csv. For a frame that needs review, ground_truth.csv holds the proposal until a person "
+            "decides (annotate review, annotate apply).",
     "review": "Write one self-contained HTML page: every frame's visual, thermal and LiDAR views with the box, "
               "the frames that need review first (lowest confidence first), each with why it was flagged.",
     "apply": "Apply a person's decisions (accept, reject, corrected box) to ground_truth.csv and annotations.csv.",
@@ -61,7 +62,8 @@ def auto(
     else:
         info(f"annotated {summary['frames']} frames of {capture} in {summary['seconds']:.1f} s: "
              f"{summary['auto_accepted']} auto-accepted, {summary['needs_review']} need review, "
-             f"{summary['empty']} empty; next: artuga annotate review --capture {capture} --out review.html")
+             f"{summary['empty']} empty; next: artuga annotate review --capture {capture} --out review.html "
+             "(the rows of the frames that need review hold proposals until artuga annotate apply)")
 
 
 REVIEW_EXAMPLES = """
