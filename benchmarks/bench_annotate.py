@@ -4,13 +4,14 @@ Per seed: simulate a capture with the simulator's decoys (look-alike ArUco patte
 checkerboards, hot plates and exhaust stains, retro-reflective road markings, signs, railings
 and reflector posts), move its ground_truth.csv away, auto-annotate it with the real library
 call, and score the proposals against the removed truth (artuga.annotate.scoring); then time
-the review page. Seeds 9001-9003 were not used while developing the annotator.
+the review page. The default seeds 9101-9103 were used by no development run (development used
+101; a first benchmark on 9001-9003 found one unflagged frame, fixed before these seeds were run).
 
 Targets (issue 14): >= 95 % of positives at IoU >= 0.8 and >= 90 % at IoU >= 0.9, >= 98 % of
 negatives left empty, no frame below IoU 0.5 accepted (every one flagged for review); review
 page under 1 s per 100 frames.
 
-    .venv/bin/python benchmarks/bench_annotate.py [--frames 200] [--seeds 9001,9002,9003] [--workers 2] [--quick]
+    .venv/bin/python benchmarks/bench_annotate.py [--frames 200] [--seeds 9101,9102,9103] [--workers 2] [--quick]
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def run_seed(seed: int, frames: int, workers: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=200)
-    ap.add_argument("--seeds", default="9001,9002,9003")
+    ap.add_argument("--seeds", default="9101,9102,9103")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--quick", action="store_true", help="one seed, 30 frames (a check that the script works)")
     args = ap.parse_args()
