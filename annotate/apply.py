@@ -14,13 +14,11 @@ the image), and both files are rewritten under temporary names.
 
 from __future__ import annotations
 
-import csv
-import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from artuga.annotate.records import ANNOTATIONS, BOX, DECISIONS, read_annotations, write_outputs
+from artuga.annotate.records import ANNOTATIONS, BOX, DECISIONS, csv_reader, open_annotated, write_outputs
 from artuga.core.errors import DataError
 
 EDIT_COLUMNS = ["frame", "decision", *BOX]
@@ -28,16 +26,7 @@ EDIT_COLUMNS = ["frame", "decision", *BOX]
 
 def read_edits(path: Path, known: set[str], width: int, height: int) -> dict[str, tuple[str, np.ndarray | None]]:
     """frame -> (decision, box for 'correct'); DataError naming the file and row."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as exc:
-        raise DataError("file not found", path) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read ({exc})", path) from exc
-    reader = csv.DictReader(io.StringIO(text))
-    missing = [c for c in ("frame", "decision") if c not in (reader.fieldnames or [])]
-    if missing:
-        raise DataError(f"missing columns {missing} (need {','.join(EDIT_COLUMNS)})", path)
+    reader = csv_reader(path, ["frame", "decision"], need=f" (need {','.join(EDIT_COLUMNS)})")
     out: dict[str, tuple[str, np.ndarray | None]] = {}
     for line, row in enumerate(reader, start=2):
         frame, decision = (row.get("frame") or "").strip(), (row.get("decision") or "").strip()
@@ -65,17 +54,8 @@ def read_edits(path: Path, known: set[str], width: int, height: int) -> dict[str
 
 def apply_edits(capture: str | Path, edits: str | Path) -> dict[str, Any]:
     """Apply ``edits`` to the capture's annotations; returns counts."""
-    from artuga.datasets.capture import CaptureLayout
-    from artuga.geometry.calibration import load_calibration
-
-    root = Path(capture)
-    if not root.is_dir():
-        raise DataError("capture folder not found", root)
-    rows = read_annotations(root / ANNOTATIONS)
-    layout = CaptureLayout(root)
-    if not layout.calibration.is_file():
-        raise DataError("calibration.yaml not found", root)
-    cam = load_calibration(layout.calibration).visual
+    root, rows, calib = open_annotated(capture)
+    cam = calib.visual
     decided = read_edits(Path(edits), {r["frame"] for r in rows}, cam.width, cam.height)
     for r in rows:
         if r["frame"] not in decided:

@@ -101,9 +101,10 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: AutoOptions,
           listed: bool, views: Path) -> Iterator[dict[str, Any]]:
-    """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each: the
-    LiDAR plane fits then give the same bits whatever the number of workers (a multi-threaded BLAS sums in
-    another order, and a return on a threshold can fall either side)."""
+    """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each (no
+    oversubscription, and a multi-threaded BLAS would sum in another order: a LiDAR return on a threshold
+    could fall either side). open3d's plane RANSAC in the LiDAR detector is not bit-reproducible from
+    run to run, so a LiDAR pose can still move by a fraction of a millimetre; the labels do not."""
     import os
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context

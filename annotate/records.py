@@ -81,22 +81,29 @@ def _number(text: str, col: str, path: Path, line: int) -> float:
         raise DataError(f"row {line}: {col} is not a number ({text!r})", path) from exc
 
 
+def csv_reader(path: Path, required: list[str], not_found: str = "file not found",
+               need: str = "") -> csv.DictReader:
+    """A DictReader over a small CSV file that has the ``required`` columns; DataError naming the file."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise DataError(not_found, path) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot read ({exc})", path) from exc
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in required if c not in (reader.fieldnames or [])]
+    if missing:
+        raise DataError(f"missing columns {missing}{need}", path)
+    return reader
+
+
 def read_annotations(path: str | Path) -> list[dict[str, Any]]:
     """Read and validate annotations.csv -> per-frame dicts (box values float, NaN when empty).
 
     Errors name the file and the CSV line (header = line 1).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as exc:
-        raise DataError("not found (run `artuga annotate auto` first)", path) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read ({exc})", path) from exc
-    reader = csv.DictReader(io.StringIO(text))
-    missing = [c for c in ANNOTATION_COLUMNS if c not in (reader.fieldnames or [])]
-    if missing:
-        raise DataError(f"missing columns {missing}", path)
+    reader = csv_reader(path, ANNOTATION_COLUMNS, "not found (run `artuga annotate auto` first)")
     rows, seen = [], set()
     for line, raw in enumerate(reader, start=2):
         row: dict[str, Any] = {c: (raw.get(c) or "") for c in ANNOTATION_COLUMNS}
@@ -115,6 +122,21 @@ def read_annotations(path: str | Path) -> list[dict[str, Any]]:
             raise DataError(f"row {line}: a positive needs a box with xmin < xmax and ymin < ymax", path)
         rows.append(row)
     return rows
+
+
+def open_annotated(capture: str | Path) -> tuple[Path, list[dict[str, Any]], Any]:
+    """(capture folder, its annotations.csv rows, its calibration) of an annotated capture."""
+    from artuga.datasets.capture import CaptureLayout
+    from artuga.geometry.calibration import load_calibration
+
+    root = Path(capture)
+    if not root.is_dir():
+        raise DataError("capture folder not found", root)
+    rows = read_annotations(root / ANNOTATIONS)
+    layout = CaptureLayout(root)
+    if not layout.calibration.is_file():
+        raise DataError("calibration.yaml not found", root)
+    return root, rows, load_calibration(layout.calibration)
 
 
 def write_outputs(root: Path, rows: list[dict[str, Any]]) -> None:

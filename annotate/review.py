@@ -17,9 +17,8 @@ from typing import Any
 
 import numpy as np
 from artuga.annotate.html import data_uri, esc, page
-from artuga.annotate.records import ANNOTATIONS, BOX, VIEWS, read_annotations
+from artuga.annotate.records import BOX, VIEWS, open_annotated
 from artuga.annotate.views import PANELS
-from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
 
 SECTIONS = (("needs-review", "Needs review", True), ("reviewed", "Reviewed", False),
@@ -94,17 +93,7 @@ def _strip(root: Path, frame: str, calib) -> bytes:
 
 def build_review(capture: str | Path, out: str | Path) -> dict[str, Any]:
     """Write the review page of ``capture`` to ``out``; returns counts per status."""
-    from artuga.datasets.capture import CaptureLayout
-    from artuga.geometry.calibration import load_calibration
-
-    root = Path(capture)
-    if not root.is_dir():
-        raise DataError("capture folder not found", root)
-    rows = read_annotations(root / ANNOTATIONS)
-    layout = CaptureLayout(root)
-    if not layout.calibration.is_file():
-        raise DataError("calibration.yaml not found", root)
-    calib = load_calibration(layout.calibration)
+    root, rows, calib = open_annotated(capture)
     W, H = calib.visual.width, calib.visual.height
     parts = [f"<h1>Review of {esc(root.name)}</h1><p class='muted'>{esc(root.resolve())}: {len(rows)} frames. "
              "Panels: visual, thermal (registered into the visual view), LiDAR returns over the visual; the green "

@@ -12,7 +12,7 @@ import pytest
 from annotate_fixtures import annotated, raw_capture  # noqa: F401 (fixtures)
 from artuga.annotate import evidence, lidar_search
 from artuga.annotate.frame import visual_pose
-from artuga.annotate.records import ANNOTATION_COLUMNS, VIEWS, read_annotations
+from artuga.annotate.records import ANNOTATION_COLUMNS, BOX, VIEWS, read_annotations
 from artuga.annotate.scoring import score_annotations
 from artuga.datasets.capture import read_ground_truth
 from artuga.geometry import marker
@@ -63,8 +63,10 @@ def test_existing_ground_truth_is_refused(raw_capture, tmp_path, cli):  # noqa: 
     assert (cap / "ground_truth.csv").read_bytes() == before and not (cap / "annotations.csv").exists()
 
 
-def test_json_and_workers_do_not_change_the_files(raw_capture, tmp_path, cli):  # noqa: F811
-    """Four frames, one and two workers: same annotations.csv; --json prints the documented keys."""
+def test_json_and_workers_do_not_change_the_labels(raw_capture, tmp_path, cli):  # noqa: F811
+    """Four frames, one and two workers: the same labels (open3d's plane RANSAC inside the LiDAR detector is
+    not bit-reproducible from run to run, so a LiDAR pose may move by a fraction of a millimetre and the
+    returns it counts by one); --json prints the documented keys."""
     from artuga.annotate.auto import AUTO_JSON_KEYS
 
     caps = []
@@ -81,7 +83,12 @@ def test_json_and_workers_do_not_change_the_files(raw_capture, tmp_path, cli):  
         summary = json.loads(out)
         assert set(AUTO_JSON_KEYS) <= set(summary) and summary["frames"] == 4
         caps.append(cap)
-    assert (caps[0] / "annotations.csv").read_bytes() == (caps[1] / "annotations.csv").read_bytes()
+    one, two = (read_annotations(c / "annotations.csv") for c in caps)
+    for a, b in zip(one, two, strict=True):
+        assert (a["frame"], a["status"], a["objectness"], a["sensors"]) == \
+            (b["frame"], b["status"], b["objectness"], b["sensors"])
+        assert np.allclose([a[c] for c in BOX], [b[c] for c in BOX], atol=0.05, equal_nan=True)
+        assert abs(a["confidence"] - b["confidence"]) < 0.01
 
 
 def test_capture_without_calibration(raw_capture, tmp_path, cli):  # noqa: F811

@@ -189,20 +189,7 @@ def test_export_refuses_to_overwrite_and_bad_format_is_usage(dataset, tmp_path, 
     assert code == 2 and "--format must be one of coco, yolo, voc, labelstudio" in err
 
 
-def _supports_unlabelled(tmp_path) -> bool:
-    from artuga.core.errors import DataError
-
-    probe = make_dataset(tmp_path / "probe", [(None, None, None, None, None, "train")])
-    try:
-        read_dataset(probe)
-    except DataError:
-        return False
-    return True
-
-
 def test_unlabelled_images_are_left_out_and_filled_in_by_import(dataset, tmp_path):
-    if not _supports_unlabelled(tmp_path):
-        pytest.skip("the labels reader does not read unlabelled images yet (issue 11, artuga.datasets.labels)")
     from artuga.annotate.exchange.formats import export_dataset, import_dataset
 
     rows = mixed_rows()

@@ -97,3 +97,14 @@ def test_exactly_one_source_is_usage(dataset, raw_capture, cli):  # noqa: F811
 def test_missing_dataset_names_the_file(tmp_path, cli):
     code, out, err = cli("stats", "--data", tmp_path / "nope", "--json")
     assert code == 1 and out == "" and "nope" in err and len(err.strip().splitlines()) == 1
+
+
+def test_unlabelled_images_are_counted(tmp_path, cli):
+    rows = mixed_rows()
+    rows[1] = (None, None, None, None, None, "train")
+    data = make_dataset(tmp_path / "part", rows, yaml_extra={"labelled": False})
+    code, out, err = cli("stats", "--data", data, "--json")
+    assert code == 0, err
+    c = json.loads(out)["counts"]
+    assert (c["images"], c["positives"], c["negatives"], c["unlabelled"]) == (8, 5, 2, 1)
+    assert c["by_split"]["train"]["unlabelled"] == 1

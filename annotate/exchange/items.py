@@ -1,9 +1,9 @@
 """A dataset's labelled images as the exchange formats see them, and writing imported labels back.
 
-Reads through the datasets package's one labels.csv reader (``artuga.datasets.fused.read_labels``)
-and dataset.yaml reader; an image whose objectness is neither 0 nor 1 (empty in the file) is
-*unlabelled* (docs/formats.md#labels): exported nowhere (a format would read it back as a
-negative), listed by Label Studio without a pre-annotation, filled in by an import.
+Reads through the one labels.csv reader and writer (``artuga.datasets.labels``) and the
+dataset.yaml reader (``artuga.datasets.fused``); an *unlabelled* image (objectness UNLABELLED,
+docs/formats.md#labels) is exported nowhere (a format would read it back as a negative), listed
+by Label Studio without a pre-annotation, and filled in by an import.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 from artuga.core.errors import DataError
-from artuga.datasets.fused import BOX_COLUMNS, LABELS, DatasetInfo, read_dataset_info, read_labels
+from artuga.datasets.fused import DatasetInfo, read_dataset_info
+from artuga.datasets.labels import BOX_COLUMNS, LABELS, UNLABELLED, read_labels
 
 CATEGORY = "artuga_marker"  # the one class name every exchange file uses
-UNLABELLED = -1  # objectness of an unlabelled image (the labels reader's convention)
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,8 @@ def write_imported(ds: Dataset, labels: dict[str, tuple[int, np.ndarray | None]]
     Other columns (split, source, ops) and the other images are kept. dataset.yaml's ``labelled``
     becomes true when no unlabelled image is left. Returns counts.
     """
-    from artuga.datasets.fused import write_dataset_info, write_labels
+    from artuga.datasets.fused import write_dataset_info
+    from artuga.datasets.labels import write_labels
 
     df = ds.labels.copy()
     index = {rel: i for i, rel in enumerate(df["image"])}
