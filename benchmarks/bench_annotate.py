@@ -12,6 +12,7 @@ negatives left empty, no frame below IoU 0.5 accepted (every one flagged for rev
 page under 1 s per 100 frames.
 
     .venv/bin/python benchmarks/bench_annotate.py [--frames 200] [--seeds 9101,9102,9103] [--workers 2] [--quick]
+                                                  [--out NAME]
 """
 
 from __future__ import annotations
@@ -65,7 +66,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--seeds", default="9101,9102,9103")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--quick", action="store_true", help="one seed, 30 frames (a check that the script works)")
+    ap.add_argument("--quick", action="store_true",
+                    help="one seed, 30 frames (a check that the script works; writes no results unless --out)")
+    ap.add_argument("--out", default=None, help="results name under benchmarks/results (default: annotate)")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s]
     frames = args.frames
@@ -89,11 +92,12 @@ def main() -> None:
         max(r["review_seconds_per_100_frames"] for r in runs) < 1.0
     print(f"worst of {len(runs)} seeds: {worst}; mean: {mean}; wrong and not flagged: {unflagged}; "
           f"targets {'met' if met else 'MISSED'}")
-    out = write_result("annotate", {"benchmark": "artuga annotate auto + review", "frames": frames, "seeds": seeds,
-                                    "workers": args.workers, "quick": args.quick, "targets": TARGETS,
-                                    "runs": runs, "worst": worst, "mean": mean,
-                                    "wrong_not_flagged": unflagged, "meets_targets": met,
-                                    "machine": machine_info()})
+    if args.quick and args.out is None:
+        return
+    result = {"benchmark": "artuga annotate auto + review", "frames": frames, "seeds": seeds,
+              "workers": args.workers, "quick": args.quick, "targets": TARGETS, "runs": runs, "worst": worst,
+              "mean": mean, "wrong_not_flagged": unflagged, "meets_targets": met, "machine": machine_info()}
+    out = write_result(args.out or "annotate", result)
     print(f"wrote {out}")
 
 
