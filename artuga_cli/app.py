@@ -3,11 +3,16 @@
 `main()` wraps the click command so that every failure is one line on stderr
 with a meaningful exit code (2 bad usage, 1 bad data), and the Python traceback
 only appears with ``--debug`` (anywhere on the command line) or ARTUGA_DEBUG=1.
-Heavy libraries (torch, open3d, cv2) are imported inside the commands.
+An operating-system error that escaped the checks (a folder that cannot be
+written, a file that vanished) is one line naming the path. SIGTERM and Ctrl-C
+unwind the command (temporary outputs removed, worker pools killed) and exit
+with 143 and 130. Heavy libraries (torch, open3d, cv2) are imported inside the
+commands.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import re
 import sys
@@ -23,6 +28,7 @@ except ImportError:  # pragma: no cover - older typer uses click itself
 from artuga import __version__
 from artuga.core.console import err_console, is_debug, set_flags
 from artuga.core.errors import ArtugaError
+from artuga.core.workers import Terminated, die_with_parent_from_env, raise_on_sigterm
 
 # Command modules in pipeline order; each defines ``register(app)``.
 COMMAND_MODULES = [
@@ -102,11 +108,37 @@ def _one_line(text: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``artuga`` console script; always ends with ``sys.exit``."""
-    sys.exit(run(list(sys.argv[1:] if argv is None else argv)))
+    code = run(list(sys.argv[1:] if argv is None else argv))
+    if argv is None:  # the command has finished: a SIGTERM from now on does not change how it ends
+        import signal
+
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    sys.exit(code)
+
+
+def _os_error_line(exc: OSError) -> str:
+    """'PATH: what went wrong' for an OSError that names a file."""
+    what = exc.strerror or type(exc).__name__
+    paths = [p for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{' -> '.join(str(p) for p in paths)}: {what}"
 
 
 def run(argv: list[str]) -> int:
     """Run one artuga command line in-process and return its exit code (never raises)."""
+    import signal
+
+    die_with_parent_from_env()
+    previous = signal.getsignal(signal.SIGTERM)
+    raise_on_sigterm()
+    try:
+        return _run(argv)
+    finally:
+        with contextlib.suppress(ValueError, TypeError):
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(argv: list[str]) -> int:
     args, flags = _split_global_flags(list(argv))
     set_flags(quiet=flags["quiet"], debug=flags["debug"])
     command = typer.main.get_command(app)
@@ -130,16 +162,30 @@ def run(argv: list[str]) -> int:
     except KeyboardInterrupt:
         err_console.print("artuga: interrupted", markup=False)
         code = 130
+    except Terminated:
+        err_console.print("artuga: terminated", markup=False)
+        code = 143
     except ArtugaError as exc:
         if is_debug():
             traceback.print_exc()
         err_console.print(f"artuga: error: {_one_line(str(exc))}", markup=False, soft_wrap=True)
         code = exc.exit_code
-    except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, not a traceback
+    except OSError as exc:
+        if exc.filename is None:
+            return _internal(exc)
         if is_debug():
             traceback.print_exc()
-        err_console.print(
-            f"artuga: internal error: {type(exc).__name__}: {_one_line(str(exc))} (rerun with --debug for the "
-            "traceback)", markup=False, soft_wrap=True)
+        err_console.print(f"artuga: error: {_one_line(_os_error_line(exc))}", markup=False, soft_wrap=True)
         code = 1
+    except Exception as exc:  # noqa: BLE001 - the CLI boundary: one line, not a traceback
+        return _internal(exc)
     return code
+
+
+def _internal(exc: BaseException) -> int:
+    if is_debug():
+        traceback.print_exc()
+    err_console.print(
+        f"artuga: internal error: {type(exc).__name__}: {_one_line(str(exc))} (rerun with --debug for the "
+        "traceback)", markup=False, soft_wrap=True)
+    return 1

@@ -1,15 +1,26 @@
 """`artuga pipeline`: run every stage of the toolkit in order, resumably, ending in report.html.
 
-Each stage is an ordinary artuga command line, run in its own process. A stage that has
-finished writes ``OUT/.pipeline/<stage>.json`` (atomically, after its outputs are in
-place), so a rerun skips it; a stage that was interrupted has no marker and is
-redone from scratch (its outputs are replaced). Stages whose command this version
-of artuga does not have are reported as skipped.
+Each stage is an ordinary artuga command line, run in its own process, which dies with the
+pipeline (kill -9 included). Before a stage runs, ``OUT/.pipeline/<stage>.started.json``
+records its settings (its command line, with the output folder as ``{OUT}`` and without
+``--workers``, which never changes outputs); when it has finished, ``<stage>.json`` does
+(written atomically, after its outputs are in place). On a rerun a stage is
+
+- kept when its marker exists and records the same settings (``--force`` redoes it anyway);
+- resumed when it was interrupted with the same settings and its command can continue
+  (fuse keeps the frames it fused, train continues last.pt with ``--resume``);
+- otherwise redone from scratch: its outputs (``Stage.outputs``) are removed first.
+
+Running a stage removes the markers of every stage that reads its outputs (``Stage.needs``,
+followed transitively), so changed settings redo that stage and those after it, also when
+they are not selected now (``--only``): a later run redoes them. Stages whose command this
+version of artuga does not have are reported as not available.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -18,19 +29,24 @@ from typing import Any
 
 import yaml
 from artuga.core.errors import DataError, UsageError
-from artuga.core.io import write_text_atomic
+from artuga.core.io import check_output_dir, write_text_atomic
+from artuga.options import SEED_MAX
 
 MARKERS = ".pipeline"
+OUT_TOKEN = "{OUT}"  # the output folder in recorded settings (the same run however --out is spelled)
+NO_EFFECT = ("--workers",)  # options that never change a stage's outputs (same seed, same bytes)
+
+PRESETS = ("tiny", "paper", "auto")
 
 
 @dataclass
 class PipelineConfig:
-    """Knobs of the default pipeline; a YAML file may set any of them."""
+    """Knobs of the default pipeline; a YAML file may set any of them (checked whole by ``validate``)."""
 
     frames: int = 300
     test_frames: int = 100
     seed: int = 0
-    workers: int = 2
+    workers: int | None = None  # None: each command's default, the cores this process may use
     size: int = 160
     copies: int | None = 3  # None: augment's default (the paper's 7.5x growth)
     preset: str = "tiny"
@@ -43,73 +59,134 @@ class PipelineConfig:
 
     @classmethod
     def from_yaml(cls, path: Path) -> PipelineConfig:
+        """Read and validate a config file; every problem is a DataError naming the file and the key."""
         try:
             data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
         except FileNotFoundError as exc:
             raise DataError("config file not found", path) from exc
-        except (OSError, yaml.YAMLError) as exc:
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
             raise DataError(f"cannot read config ({str(exc).splitlines()[0]})", path) from exc
         if not isinstance(data, dict):
             raise DataError("config must be a mapping of option: value", path)
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = sorted(str(k) for k in set(data) - known)
         if unknown:
             raise DataError(f"unknown config keys {unknown} (known: {sorted(known)})", path)
-        return cls(**data)
+        cfg = cls(**data)
+        cfg.validate(path)
+        return cfg
+
+    def validate(self, path: Path | None = None) -> None:
+        """DataError naming ``path`` and the key for the first value of the wrong type or range."""
+        def bad(key: str, want: str) -> DataError:
+            return DataError(f"{key}: must be {want} (got {getattr(self, key)!r})", path)
+
+        def integer(key: str, low: int, high: int | None = None, optional: bool = False) -> None:
+            v = getattr(self, key)
+            if v is None and optional:
+                return
+            want = f"an integer >= {low}" + (f" and <= {high}" if high is not None else "") + \
+                (" or null" if optional else "")
+            if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
+                raise bad(key, want)
+
+        for key in ("frames", "test_frames", "patience", "lander_episodes"):
+            integer(key, 1)
+        integer("seed", 0, SEED_MAX - 1000)  # the held-out capture uses seed + 1000
+        integer("size", 16, 4096)
+        integer("workers", 1, 256, optional=True)
+        integer("copies", 0, optional=True)
+        integer("epochs", 1, optional=True)
+        if self.preset not in PRESETS:
+            raise bad("preset", " or ".join(PRESETS))
+        for key in ("ablation", "weather"):
+            if not isinstance(getattr(self, key), bool):
+                raise bad(key, "true or false")
+        if not isinstance(self.extra, dict):
+            raise bad("extra", "a mapping of stage: [arguments]")
+        for stage, args in self.extra.items():
+            if stage not in STAGE_NAMES:
+                raise DataError(f"extra: unknown stage {stage!r} (stages: {', '.join(STAGE_NAMES)})", path)
+            if not isinstance(args, list) or any(isinstance(a, bool) or not isinstance(a, str | int | float)
+                                                 for a in args):
+                raise DataError(f"extra.{stage}: must be a list of command-line arguments (got {args!r})", path)
+            self.extra[stage] = [str(a) for a in args]
 
 
 @dataclass(frozen=True)
 class Stage:
+    """One step: the artuga command line it runs, what it writes under OUT and which stages it reads."""
+
     name: str
     command: str  # top-level artuga command it needs
     argv: Callable[[PipelineConfig, Path], list[str]]
+    outputs: tuple[str, ...] = ()  # paths under OUT it writes; removed before it is redone from scratch
+    needs: tuple[str, ...] = ()  # stages whose outputs it reads
     enabled: Callable[[PipelineConfig], bool] = lambda cfg: True
     needs_option: str | None = None  # an option the command must have (feature detection)
+    resume: Callable[[Path], list[str] | None] | None = None  # extra argv that continues it, None: cannot
 
 
 def _opt(flag: str, value: object) -> list[str]:
     return [] if value is None else [flag, str(value)]
 
 
+def _resume_train(out: Path) -> list[str] | None:
+    return ["--resume"] if (out / "run" / "last.pt").is_file() else None
+
+
 def _stages() -> list[Stage]:
-    def best(out: Path) -> str:
-        return str(out / "run" / "best.pt")
+    def best(o: Path) -> str:
+        return str(o / "run" / "best.pt")
+
+    def test_eval(folder: str, *flags: str) -> Callable[[PipelineConfig, Path], list[str]]:
+        return lambda c, o: ["eval", "--model", best(o), "--data", str(o / "dataset_test"), "--split", "all",
+                             *flags, "--out", str(o / folder)]
 
     return [
         Stage("synth", "synth", lambda c, o: ["synth", "--out", str(o / "capture"), "--frames", str(c.frames),
-                                              "--seed", str(c.seed), "--workers", str(c.workers), "--overwrite",
-                                              "--preview", str(o / "figures" / "synth_preview.png")]),
+                                              "--seed", str(c.seed), *_opt("--workers", c.workers), "--overwrite",
+                                              "--preview", str(o / "figures" / "synth_preview.png")],
+              outputs=("capture", "figures/synth_preview.png")),
         Stage("synth_test", "synth", lambda c, o: ["synth", "--out", str(o / "capture_test"), "--frames",
-                                                   str(c.test_frames), "--seed", str(c.seed + 1000), "--workers",
-                                                   str(c.workers), "--overwrite"]),
+                                                   str(c.test_frames), "--seed", str(c.seed + 1000),
+                                                   *_opt("--workers", c.workers), "--overwrite"],
+              outputs=("capture_test",)),
         Stage("fuse", "fuse", lambda c, o: ["fuse", "--capture", str(o / "capture"), "--out", str(o / "dataset"),
-                                            "--size", str(c.size), "--workers", str(c.workers), "--preview",
-                                            str(o / "figures" / "fuse_preview.png")]),
+                                            "--size", str(c.size), *_opt("--workers", c.workers), "--preview",
+                                            str(o / "figures" / "fuse_preview.png")],
+              outputs=("dataset", "figures/fuse_preview.png"), needs=("synth",), resume=lambda o: []),
         Stage("fuse_test", "fuse", lambda c, o: ["fuse", "--capture", str(o / "capture_test"), "--out",
-                                                 str(o / "dataset_test"), "--size", str(c.size), "--workers",
-                                                 str(c.workers)]),
-        Stage("split", "split", lambda c, o: ["split", "--data", str(o / "dataset"), "--seed", str(c.seed)]),
+                                                 str(o / "dataset_test"), "--size", str(c.size),
+                                                 *_opt("--workers", c.workers)],
+              outputs=("dataset_test",), needs=("synth_test",), resume=lambda o: []),
+        Stage("split", "split", lambda c, o: ["split", "--data", str(o / "dataset"), "--seed", str(c.seed)],
+              needs=("fuse",)),
         Stage("augment", "augment", lambda c, o: ["augment", "--data", str(o / "dataset"), "--out",
                                                   str(o / "dataset_aug"), *_opt("--copies", c.copies), "--seed",
-                                                  str(c.seed), "--workers", str(c.workers), "--overwrite",
-                                                  "--preview", str(o / "figures" / "augment_preview.png")]),
+                                                  str(c.seed), *_opt("--workers", c.workers), "--overwrite",
+                                                  "--preview", str(o / "figures" / "augment_preview.png")],
+              outputs=("dataset_aug", "figures/augment_preview.png"), needs=("split",)),
         Stage("train", "train", lambda c, o: ["train", "--data", str(o / "dataset_aug"), "--preset", c.preset,
                                               *_opt("--epochs", c.epochs), "--patience", str(c.patience), "--out",
-                                              str(o / "run"), "--seed", str(c.seed)]),
-        Stage("eval", "eval", lambda c, o: ["eval", "--model", best(o), "--data", str(o / "dataset_test"),
-                                            "--split", "all", "--out", str(o / "eval")],
-              needs_option="model"),
-        Stage("ablation", "eval", lambda c, o: ["eval", "--model", best(o), "--data", str(o / "dataset_test"),
-                                                "--split", "all", "--ablation", "--out", str(o / "eval_ablation")],
-              enabled=lambda c: c.ablation, needs_option="ablation"),
-        Stage("weather", "eval", lambda c, o: ["eval", "--model", best(o), "--data", str(o / "dataset_test"),
-                                               "--split", "all", "--weather", "--out", str(o / "eval_weather")],
-              enabled=lambda c: c.weather, needs_option="weather"),
-        Stage("export", "export", lambda c, o: ["export", "--model", best(o), "--onnx", str(o / "vital.onnx")]),
+                                              str(o / "run"), "--seed", str(c.seed)],
+              outputs=("run",), needs=("augment",), resume=_resume_train),
+        Stage("eval", "eval", test_eval("eval"),
+              outputs=("eval",), needs=("train", "fuse_test"), needs_option="model"),
+        Stage("ablation", "eval", test_eval("eval_ablation", "--ablation"),
+              outputs=("eval_ablation",), needs=("train", "fuse_test"), enabled=lambda c: c.ablation,
+              needs_option="ablation"),
+        Stage("weather", "eval", test_eval("eval_weather", "--weather"),
+              outputs=("eval_weather",), needs=("train", "fuse_test"), enabled=lambda c: c.weather,
+              needs_option="weather"),
+        Stage("export", "export", lambda c, o: ["export", "--model", best(o), "--onnx", str(o / "vital.onnx")],
+              outputs=("vital.onnx",), needs=("train",)),
         Stage("lander", "land", lambda c, o: ["land", "train", "--out", str(o / "lander.pt"), "--episodes",
-                                              str(c.lander_episodes), "--seed", str(c.seed)]),
+                                              str(c.lander_episodes), "--seed", str(c.seed)],
+              outputs=("lander.pt",)),
         Stage("land_sim", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"), "--out",
-                                                str(o / "land_sim.json")]),
+                                                str(o / "land_sim.json")],
+              outputs=("land_sim.json",), needs=("lander",)),
     ]
 
 
@@ -129,6 +206,53 @@ def _available(stage: Stage) -> bool:
     return any(p.name == stage.needs_option for p in cmd.params)
 
 
+def _settings(stage: Stage, cfg: PipelineConfig) -> list[str]:
+    """The stage's command line with OUT as ``{OUT}`` and without the options that change nothing."""
+    template = stage.argv(cfg, Path(OUT_TOKEN)) + cfg.extra.get(stage.name, [])
+    kept: list[str] = []
+    skip = False
+    for arg in template:
+        if skip:
+            skip = False
+        elif arg in NO_EFFECT:
+            skip = True
+        elif not arg.startswith(tuple(f"{o}=" for o in NO_EFFECT)):
+            kept.append(arg)
+    return kept
+
+
+def _argv(stage: Stage, cfg: PipelineConfig, out: Path) -> list[str]:
+    return [a.replace(OUT_TOKEN, str(out)) for a in stage.argv(cfg, Path(OUT_TOKEN)) + cfg.extra.get(stage.name, [])]
+
+
+def _downstream(stages: list[Stage], name: str) -> list[str]:
+    """Stages that read ``name``'s outputs, directly or through others."""
+    found: list[str] = []
+    frontier = {name}
+    for s in stages:  # the list is in dependency order
+        if frontier & set(s.needs):
+            found.append(s.name)
+            frontier.add(s.name)
+    return found
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _remove_outputs(out: Path, stage: Stage) -> None:
+    for rel in stage.outputs:
+        p = out / rel
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+
+
 def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, force: bool = False,
                  quiet: bool = False, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the stages in order; return the status of each (also written to OUT/pipeline.json)."""
@@ -136,36 +260,58 @@ def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, 
         bad = sorted(set(only) - set(STAGE_NAMES))
         if bad:
             raise UsageError(f"--only: unknown stages {bad} (stages: {', '.join(STAGE_NAMES)})")
+    cfg.validate()
+    check_output_dir(out, beside=False)
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     markers = out / MARKERS
     markers.mkdir(exist_ok=True)
+    stages = _stages()
     status: dict[str, Any] = {"config": asdict(cfg), "stages": []}
-    for stage in _stages():
+    for stage in stages:
         entry: dict[str, Any] = {"stage": stage.name, "command": stage.command}
-        marker = markers / f"{stage.name}.json"
+        marker, started = markers / f"{stage.name}.json", markers / f"{stage.name}.started.json"
+        settings = _settings(stage, cfg)
+        done = _read_json(marker)
         if only and stage.name not in only:
             entry["status"] = "not selected"
         elif not stage.enabled(cfg):
             entry["status"] = "disabled"
         elif not _available(stage):
             entry["status"] = "not available in this version"
-        elif marker.exists() and not force:
-            entry.update(json.loads(marker.read_text()))
+        elif done is not None and done.get("settings") == settings and not force:
+            entry.update({k: done[k] for k in ("argv", "seconds", "exit_code") if k in done})
             entry["status"] = "done (kept)"
         else:
-            argv = stage.argv(cfg, out) + cfg.extra.get(stage.name, [])
-            log(f"[pipeline] {stage.name}: artuga {' '.join(argv)}")
+            argv = _argv(stage, cfg, out)
+            before = _read_json(started)
+            extra = None
+            if not force and done is None and stage.resume is not None and before is not None \
+                    and before.get("settings") == settings:
+                extra = stage.resume(out)
+            for name in [stage.name, *_downstream(stages, stage.name)]:  # their outputs are stale from now on
+                for p in (markers / f"{name}.json", markers / f"{name}.started.json"):
+                    p.unlink(missing_ok=True)
+            if extra is None:
+                _remove_outputs(out, stage)
+            else:
+                argv = argv + extra
+            write_text_atomic(started, json.dumps({"settings": settings}))
+            log(f"[pipeline] {stage.name}{' (resumed)' if extra is not None else ''}: artuga {' '.join(argv)}")
             t0 = time.perf_counter()
             code = _run_stage(argv + (["--quiet"] if quiet else []))
             entry.update({"argv": argv, "seconds": round(time.perf_counter() - t0, 2), "exit_code": code})
+            if extra is not None:
+                entry["resumed"] = True
             if code != 0:
                 entry["status"] = "failed"
                 status["stages"].append(entry)
                 _write_status(out, status)
                 raise _StageFailed(stage.name, code)
             entry["status"] = "done"
-            write_text_atomic(marker, json.dumps({k: entry[k] for k in ("argv", "seconds", "exit_code")}))
+            write_text_atomic(marker, json.dumps({"argv": argv, "settings": settings,
+                                                  "seconds": entry["seconds"], "exit_code": code}))
+            started.unlink(missing_ok=True)
         status["stages"].append(entry)
         _write_status(out, status)
     return status
@@ -176,17 +322,32 @@ def _run_stage(argv: list[str]) -> int:
 
     Each stage gets its own interpreter, as on a user's command line: worker pools that fork
     (fuse, augment) never inherit another stage's threads, and a crash stays in its stage. The
-    stage's stdout and stderr are relayed to our stderr, so `pipeline --json` keeps stdout clean.
+    child gets SIGTERM when this process dies (ARTUGA_DIE_WITH_PARENT), and is terminated when
+    this one is interrupted. Its stdout and stderr are relayed to our stderr, so `pipeline --json`
+    keeps stdout clean.
     """
+    import os
     import subprocess
     import sys
 
+    from artuga.core.workers import PARENT_ENV
+
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}
     proc = subprocess.Popen([sys.executable, "-m", "artuga", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, bufsize=1)
+                            stderr=subprocess.STDOUT, text=True, bufsize=1, env=env)
     assert proc.stdout is not None
-    for line in proc.stdout:
-        sys.stderr.write(line)
-    return proc.wait()
+    try:
+        for line in proc.stdout:
+            sys.stderr.write(line)
+        return proc.wait()
+    except BaseException:  # SIGTERM (Terminated), Ctrl-C: the stage goes too, cleaning up after itself
+        proc.terminate()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
 
 
 class _StageFailed(DataError):
@@ -197,3 +358,5 @@ class _StageFailed(DataError):
 
 def _write_status(out: Path, status: dict[str, Any]) -> None:
     write_text_atomic(out / "pipeline.json", json.dumps(status, indent=2))
+
+

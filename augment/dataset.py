@@ -11,10 +11,8 @@ a failure leaves nothing behind.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -26,11 +24,13 @@ from artuga.augment.compose import AugmentConfig, Pipeline, build_pipeline
 from artuga.augment.fog import LIDAR_ENCODINGS
 from artuga.core.errors import DataError, UsageError
 from artuga.core.io import atomic_dir
+from artuga.core.workers import available_cores, worker_pool
 from artuga.datasets.fused import (
     BOX_COLUMNS,
     LABELS,
     DatasetInfo,
     read_dataset_info,
+    read_image,
     read_labels,
     resolve_image,
     write_dataset_info,
@@ -52,6 +52,7 @@ class _Task:
     boxes: tuple[float, float, float, float]
     copies: tuple[str, ...]  # relative output names of the augmented copies
     row: int  # CSV line, for messages
+    size: tuple[int, int]  # dataset.yaml image_size (W, H): every image must have it
 
 
 def plan_copies(n_images: int, train_index: np.ndarray, copies: int | None, seed: int) -> np.ndarray:
@@ -91,25 +92,6 @@ def lidar_encoding_of(info: DatasetInfo) -> str:
     return "intensity"
 
 
-def read_image(path: Path, row: int | None = None, labels: Path | None = None) -> tuple[bytes, np.ndarray]:
-    """Read a dataset image; return (file bytes, ``(H, W, 3)`` uint8 array) or raise DataError naming it."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        where = f" (labels.csv row {row})" if row is not None else ""
-        raise DataError(f"cannot read image{where} ({exc.strerror or exc})", path) from exc
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise DataError("not a readable image", path)
-    channels = 1 if image.ndim == 2 else image.shape[2]
-    if channels != 3:
-        raise DataError(f"image has {channels} channel{'s' if channels != 1 else ''}, a fused image needs 3 "
-                        "(visual, thermal, lidar)", path)
-    if image.dtype != np.uint8:
-        raise DataError(f"image is {image.dtype}, a fused image is 8-bit", path)
-    return data, image
-
-
 def _copy_name(rel: str, k: int) -> str:
     p = PurePosixPath(rel)
     return str(p.with_name(f"{p.stem}_aug{k}.png"))
@@ -117,7 +99,7 @@ def _copy_name(rel: str, k: int) -> str:
 
 def _process(task: _Task, root: str, pipeline: Pipeline, seed: int) -> list[tuple[str, list[float], str]]:
     """Write one original and its copies under ``root``; return (name, box, ops) per copy."""
-    data, image = read_image(Path(task.src), task.row)
+    data, image = read_image(Path(task.src), task.size, task.row)
     dest = Path(root) / task.rel
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_bytes(data)
@@ -187,7 +169,7 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
         taken.update(names)
         b = boxes[i]
         tasks.append(_Task(i, rel, str(srcs[i]), (float(b[0]), float(b[1]), float(b[2]), float(b[3])),
-                           names, i + 2))
+                           names, i + 2, (int(info.image_size[0]), int(info.image_size[1]))))
 
     with atomic_dir(out, overwrite=overwrite) as tmp:
         results = _run(tasks, str(tmp), pipeline, seed, workers, progress)
@@ -213,7 +195,7 @@ def _run(tasks: list[_Task], root: str, pipeline: Pipeline, seed: int, workers: 
     size = max(1, min(32, len(tasks) // (workers * 4) or 1))
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     results: list[list[tuple[str, list[float], str]]] = []
-    with ProcessPoolExecutor(max_workers=min(workers, os.cpu_count() or workers, len(chunks))) as pool:
+    with worker_pool(min(workers, available_cores(), len(chunks))) as pool:
         jobs = pool.map(_process_chunk, [(c, root, pipeline, seed) for c in chunks])
         for chunk_result in bar(jobs, len(chunks)):
             results.extend(chunk_result)

@@ -89,6 +89,40 @@ def write_dataset_info(root: str | Path, info: DatasetInfo) -> None:
     write_text_atomic(Path(root) / DATASET_YAML, yaml.safe_dump(info.to_dict(), sort_keys=False))
 
 
+def read_image(path: str | Path, image_size: tuple[int, int] | None,
+               row: int | None = None) -> tuple[bytes, np.ndarray]:
+    """Read one dataset image: (file bytes, ``(H, W, 3)`` uint8 array), the one reader of images/*.png.
+
+    Refused with a DataError naming the file: unreadable, empty or undecodable, not 3-channel
+    8-bit, or not ``image_size`` (W, H) of dataset.yaml.
+    """
+    import cv2
+
+    path = Path(path)
+    where = f" (labels.csv row {row})" if row is not None else ""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise DataError(f"image not found{where}", path) from exc
+    except OSError as exc:
+        raise DataError(f"cannot read image{where} ({exc.strerror or exc})", path) from exc
+    if not data:
+        raise DataError(f"image file is empty (0 bytes){where}", path)
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DataError(f"not a readable image{where}", path)
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    if channels != 3:
+        raise DataError(f"image has {channels} channel{'s' if channels != 1 else ''}, a fused image needs 3 "
+                        "(visual, thermal, lidar)", path)
+    if image.dtype != np.uint8:
+        raise DataError(f"image is {image.dtype}, a fused image is 8-bit", path)
+    if image_size is not None and (image.shape[1], image.shape[0]) != tuple(image_size):
+        raise DataError(f"image is {image.shape[1]}x{image.shape[0]} but dataset.yaml image_size is "
+                        f"{image_size[0]}x{image_size[1]} (all images of a dataset have that size)", path)
+    return data, image
+
+
 def channel_index(channels: Sequence[str], name: str) -> int:
     """Index of modality ``name`` in ``channels`` (dataset.yaml order); ValueError if absent."""
     try:

@@ -86,13 +86,12 @@ def _prepare_output(out: Path, root: Path, fingerprint: dict[str, Any], overwrit
     import shutil
 
     from artuga.core.errors import OutputError
-    from artuga.core.io import write_text_atomic
+    from artuga.core.io import check_output_dir, write_text_atomic
 
     r_out, r_root = out.resolve(), root.resolve()
     if r_out == r_root or r_out in r_root.parents or r_root in r_out.parents:
         raise OutputError("the output folder must not contain, or be inside, the capture", out)
-    if out.exists() and not out.is_dir():
-        raise OutputError("exists and is not a folder", out)
+    check_output_dir(out, beside=False)  # before any frame is fused: unwritable, under a regular file
     if out.is_dir() and any(out.iterdir()):
         previous = read_json(out / CONFIG_NAME)
         if previous is None:
@@ -105,28 +104,37 @@ def _prepare_output(out: Path, root: Path, fingerprint: dict[str, Any], overwrit
             shutil.rmtree(out)
     (out / "images").mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / CONFIG_NAME, json.dumps(fingerprint, indent=2) + "\n")
-    for stale in (out / "images").glob(".*.partial*"):
-        stale.unlink(missing_ok=True)  # left by an interrupted run: never trusted
+    _remove_partials(out / "images")  # left by an interrupted run: never trusted
+
+
+def _remove_partials(folder: Path) -> None:
+    for stale in folder.glob(".*.partial*"):
+        stale.unlink(missing_ok=True)
 
 
 def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, jobs: list, workers: int,
                  strict: bool, progress, warn) -> list[FrameResult]:
-    """Fuse every job (frame, altitude) in order, in ``workers`` processes; warn about skipped frames."""
+    """Fuse every job (frame, altitude) in order, in ``workers`` processes; warn about skipped frames.
+
+    The workers die with this process (kill -9 included) and are killed when this fails or is
+    interrupted; what they were writing is removed then.
+    """
+    import contextlib
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+
+    from artuga.core.workers import worker_pool
 
     results: list[FrameResult] = []
-    stream: Any
-    if workers <= 1:
-        _init_worker(calib, str(root), str(out), config)
-        stream = map(_work, jobs)
-        pool = None
-    else:
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(calib, str(root), str(out), config))
-        stream = pool.map(_work, jobs, chunksize=4)
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(_remove_partials, out / "images")  # runs after the pool is gone
+        if workers <= 1:
+            _init_worker(calib, str(root), str(out), config)
+            stream: Any = map(_work, jobs)
+        else:
+            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+            pool = stack.enter_context(worker_pool(workers, _init_worker, (calib, str(root), str(out), config),
+                                                   method))
+            stream = pool.map(_work, jobs, chunksize=4)
         for result in (progress(stream, len(jobs)) if progress else stream):
             results.append(result)
             for w in result.warnings:
@@ -135,9 +143,6 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
                 if strict:
                     raise DataError(f"frame {result.frame}: {result.reason} (--strict)")
                 warn(f"frame {result.frame} skipped: {result.reason}")
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
     return results
 
 

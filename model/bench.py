@@ -93,6 +93,19 @@ def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: i
     return res
 
 
+ONNX_KEYS = ("onnx_latency_ms", "onnx_throughput_ips")
+
+
+def missing_onnx_runtime() -> str | None:
+    """Why ONNX Runtime cannot be timed here (the package that will not import), or None."""
+    for name in ("onnxruntime", "onnx"):
+        try:
+            __import__(name)
+        except ImportError as exc:
+            return f"{name} cannot be imported ({type(exc).__name__}; pip install {name})"
+    return None
+
+
 def run_bench(preset: str = "paper", runs: int = 20, batch_runs: int = 3, onnx: bool = True,
               config: ViTALConfig | None = None, include_baseline: bool = True, warmup: int = 3,
               baseline_onnx: bool | None = None, threads: int | None = None) -> dict[str, Any]:
@@ -102,6 +115,11 @@ def run_bench(preset: str = "paper", runs: int = 20, batch_runs: int = 3, onnx: 
     torch.manual_seed(0)
     cfg = config or preset_config(preset)
     out: dict[str, Any] = {"preset": cfg.preset}
+    why = missing_onnx_runtime() if onnx else None
+    if why is not None:  # time what can be timed; say what was left out
+        onnx, baseline_onnx = False, False
+        models = ["vital", "vit_b16"] if include_baseline else ["vital"]
+        out["skipped"] = {"figures": [f"{m}.{k}" for m in models for k in ONNX_KEYS], "reason": why}
     out["vital"] = bench_model("vital", ViTAL(cfg), cfg.input_size, runs, 16, batch_runs, onnx, threads,
                                warmup=warmup)
     if include_baseline:

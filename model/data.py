@@ -15,12 +15,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 import torch
 from artuga.core.errors import DataError
-from artuga.datasets.fused import DatasetInfo, read_dataset_info
+from artuga.datasets.fused import DatasetInfo, read_dataset_info, read_image
 from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, refuse_unlabelled, resolve_image
 from artuga.model.inference import channel_order, preprocess
 from torch.utils.data import Dataset
@@ -28,18 +27,7 @@ from torch.utils.data import Dataset
 
 def load_image(path: Path, expect_wh: tuple[int, int] | None) -> np.ndarray:
     """Read a 3-channel 8-bit PNG -> (H, W, 3) uint8; DataError naming the file otherwise."""
-    if not path.is_file():
-        raise DataError("image not found", path)
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise DataError("cannot decode image", path)
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        shape = "x".join(str(s) for s in img.shape)
-        raise DataError(f"expected a 3-channel 8-bit image, got shape {shape} {img.dtype}", path)
-    if expect_wh is not None and (img.shape[1], img.shape[0]) != tuple(expect_wh):
-        raise DataError(f"image is {img.shape[1]}x{img.shape[0]} but dataset.yaml image_size is "
-                        f"{expect_wh[0]}x{expect_wh[1]} (all images of a dataset must have one size)", path)
-    return img
+    return read_image(path, expect_wh)[1]
 
 
 def load_images(root: Path, names: Sequence[str], size: tuple[int, int], labels_path: Path | None = None,

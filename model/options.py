@@ -27,7 +27,7 @@ SPLIT_CHOICES = ("train", "val", "test", "all")
 class TrainOptions:
     """`artuga train` (artuga.model.train.train)."""
 
-    data: Path = DEFAULT_DATA
+    data: Path | None = None         # None: DEFAULT_DATA, or with resume the run's own dataset
     out: Path | None = None
     preset: str = "auto"             # auto: paper on a GPU, tiny on CPU
     epochs: int | None = None        # None: DEFAULT_EPOCHS of the preset, or the resumed run's value
@@ -46,7 +46,8 @@ class TrainOptions:
     overrides: dict[str, Any] = field(default_factory=dict)  # input_size, widths, depth, heads, embed_dim
     runs_root: Path = TRAIN_ROOT
     figures: bool = True
-    threads: int | None = None       # torch intra-op threads (None: torch's default)
+    threads: int | None = None       # torch intra-op threads (None: torch's default; with resume the run's)
+    switch_data: bool = False        # resume on a --data other than the run's own
 
 
 @dataclass

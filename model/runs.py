@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from artuga.core.errors import DataError, OutputError, UsageError
+from artuga.core.io import check_output_dir
 
 TRAIN_ROOT = Path("runs/train")
 EVAL_ROOT = Path("runs/eval")
@@ -58,9 +59,17 @@ def train_run_dir(out: Path | None, resume: bool, root: Path = TRAIN_ROOT) -> Pa
             raise DataError("nothing to resume: last.pt not found", run / "last.pt")
         return run
     if out is not None:
-        if out.exists() and not out.is_dir():
-            raise OutputError("exists and is not a folder", out)
-        if out.is_dir() and any(out.iterdir()):
+        check_output_dir(out)
+        if out.is_dir() and not _unfinished_first_epoch(out):
             raise OutputError("run folder is not empty (use --resume to continue it, or another --out)", out)
         return out
     return next_run_dir(root)
+
+
+RUN_FILES = ("best.pt", "results.csv", "results.png")  # what an epoch writes before last.pt
+
+
+def _unfinished_first_epoch(run: Path) -> bool:
+    """True when ``run`` is empty or holds only what a run killed in its first epoch leaves
+    (no last.pt: nothing to resume, so training starts over)."""
+    return all(p.name in RUN_FILES or p.name.startswith(".") and ".partial" in p.name for p in run.iterdir())

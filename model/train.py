@@ -24,18 +24,19 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from artuga.core.console import info, warn
-from artuga.core.errors import OutputError, UsageError
+from artuga.core.errors import DataError, OutputError, UsageError
 from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint
 from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss
-from artuga.model.options import DEFAULT_EPOCHS, TrainOptions
+from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, TrainOptions
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vital import ViTAL, ViTALConfig, count_parameters, preset_config
@@ -68,6 +69,8 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
         raise UsageError(f"--loss must be one of {', '.join(BOX_LOSSES)}, got {opts.loss!r}")
     if opts.batch < 1 or opts.lr <= 0 or opts.patience < 1:
         raise UsageError("--batch and --patience must be >= 1 and --lr > 0")
+    if opts.switch_data and not opts.resume:
+        raise UsageError("--switch-data goes with --resume")
     if opts.threads:
         torch.set_num_threads(opts.threads)
     device = pick_device(opts.device)
@@ -79,13 +82,32 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
         ddp.close()
 
 
+def _resume_data(opts: TrainOptions, ckpt: dict[str, Any], where: Path) -> Path:
+    """The dataset a resumed run continues on: its own, unless --data names another and switch_data."""
+    saved = dict(ckpt.get("train", {})).get("data")
+    if opts.data is None:
+        if saved is None:
+            raise DataError("the run does not record its dataset: give --data", where)
+        return Path(saved)
+    if saved is not None and Path(saved).resolve() != Path(opts.data).resolve() and not opts.switch_data:
+        raise UsageError(f"{where}: the run was trained on {saved}, not {opts.data} (leave --data out to "
+                         f"continue on its own dataset, or add --switch-data to continue on {opts.data})")
+    return Path(opts.data)
+
+
 def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress: ProgressFn) -> dict[str, Any]:
-    info_, labels = check_training_data(opts.data)
-    run = train_run_dir(opts.out, opts.resume, opts.runs_root)
     ckpt: dict[str, Any] | None = None
     if opts.resume:
+        run = train_run_dir(opts.out, True, opts.runs_root)
         explicit = None if opts.preset == "auto" else opts.preset
         ckpt = load_checkpoint(run / "last.pt", "cpu", expect_preset=explicit)
+        data = _resume_data(opts, ckpt, run / "last.pt")
+        info_, labels = check_training_data(data)
+    else:
+        data = Path(opts.data) if opts.data is not None else DEFAULT_DATA
+        info_, labels = check_training_data(data)
+        run = train_run_dir(opts.out, False, opts.runs_root)
+    if ckpt is not None:
         cfg = config_of(ckpt)
         if opts.overrides:
             wanted = preset_config(cfg.preset, **opts.overrides)
@@ -97,8 +119,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         channels = list(info_.channels)
     train_labels = labels[labels["split"] == "train"]
     val_labels = labels[labels["split"] == "val"].reset_index(drop=True)
-    train_ds = FusedDataset(opts.data, "train", cfg.input_size, channels, labels=train_labels, info=info_)
-    val_ds = FusedDataset(opts.data, "val", cfg.input_size, channels, labels=val_labels, info=info_)
+    train_ds = FusedDataset(data, "train", cfg.input_size, channels, labels=train_labels, info=info_)
+    val_ds = FusedDataset(data, "val", cfg.input_size, channels, labels=val_labels, info=info_)
     if ddp.main:
         try:
             run.mkdir(parents=True, exist_ok=True)
@@ -122,7 +144,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                   "lr_patience": opts.lr_patience, "loss": opts.loss, "w_obj": opts.w_obj,
                   "w_box": opts.w_box,
                   "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
-                  "data": str(opts.data)}
+                  "data": str(data.resolve()), "threads": opts.threads}
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
@@ -132,6 +154,9 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         saved = dict(ckpt.get("train", {}))
         train_args.update({k: saved[k] for k in ("seed", "batch", "loss", "w_obj", "w_box", "patience",
                                                   "lr_patience") if k in saved})
+        if opts.threads is None and saved.get("threads"):  # float sums depend on it: same threads, same bits
+            train_args["threads"] = int(saved["threads"])
+            torch.set_num_threads(train_args["threads"])
         if opts.epochs is not None:
             train_args["epochs"] = opts.epochs
         elif "epochs" in saved:
@@ -228,12 +253,14 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                      "scheduler": scheduler.state_dict(), "scaler": scaler.state_dict() if use_amp else {},
                      "rng": rng_state(device), "best_val_loss": best_val, "bad_epochs": bad_epochs,
                      "best_epoch": best_epoch, "history": history, "train": train_args}
-            save_checkpoint(run / "last.pt", state)
+            # last.pt is written last: it is what --resume continues from, so a run killed before
+            # it redoes this epoch, and one killed after it has best.pt and results.csv up to date
             if improved:
                 save_checkpoint(run / "best.pt", state)
             write_results(run / "results.csv", history)
             if opts.figures and (epoch % 10 == 0 or epoch == epochs or bad_epochs >= patience):
                 plot_results(run / "results.png", history)
+            save_checkpoint(run / "last.pt", state)
             info(f"epoch {epoch}/{epochs}  lr {row['lr']:.2g}  "
                  f"loss {row['train_loss']:.4f}/{row['val_loss']:.4f} "
                  f"(train/val)  acc {row['acc']:.3f}  AP50 {row['ap50']:.3f}  {row['seconds']:.1f} s"

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, progress
 from artuga.core.errors import UsageError
+from artuga.options import seed_option, workers_option
 
 EXAMPLES = """
 Without --data and --out it reads ./dataset and writes ./dataset_aug (--data with "_aug" \
@@ -50,10 +51,8 @@ def augment(
     lidar_encoding: str = typer.Option("auto", "--lidar-encoding",
                                        help="What the LiDAR channel renders (for fog): intensity, range, "
                                        "depth, or auto (dataset.yaml, else intensity)."),
-    seed: str = typer.Option("0", "--seed", metavar="S",
-                             help="Random seed: same seed, same bytes (for any --workers)."),
-    workers: str = typer.Option("1", "--workers", metavar="W",
-                                help="Worker processes (output does not depend on it)."),
+    seed: int = seed_option(help="Random seed: same seed, same bytes (for any --workers)."),
+    workers: int | None = workers_option(),
     preview: Path | None = typer.Option(None, "--preview",
                                         help="Also write a PNG grid: one image under each op and strength."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a non-empty output folder."),
@@ -68,7 +67,10 @@ def augment(
     p_h, p_v = parse_probability(hflip, "--hflip"), parse_probability(vflip, "--vflip")
     p_sp, p_drop = parse_probability(salt_pepper, "--salt-pepper"), parse_probability(drop_p, "--drop-p")
     n_copies = None if copies is None else parse_int(copies, "--copies", 0)
-    n_workers, seed_ = parse_int(workers, "--workers", 1), parse_int(seed, "--seed", 0)
+    from artuga.core.io import check_output_file
+    from artuga.core.workers import resolve_workers
+
+    n_workers, seed_ = resolve_workers(workers), seed
     bright_range = None if brightness is None else parse_percent_range(brightness, "--brightness", -100, 1000)
     fog_range = None if fog is None else parse_percent_range(fog, "--fog", 0, 100)
     drops = parse_modalities(drop, CHANNELS, "--drop")
@@ -77,6 +79,8 @@ def augment(
                          f"(got {lidar_encoding!r})")
     if out is None:
         out = data.with_name(data.name + "_aug") if data.name else Path("dataset_aug")
+    if preview is not None:
+        check_output_file(preview)  # before the dataset is written, not after
     config = AugmentConfig(hflip=p_h, vflip=p_v, salt_pepper=p_sp, brightness=bright_range,
                            fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding)
 
@@ -102,9 +106,8 @@ def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> 
     import dataclasses
 
     import numpy as np
-    from artuga.augment.dataset import read_image
     from artuga.augment.preview import write_preview
-    from artuga.datasets.fused import BOX_COLUMNS, LABELS, read_dataset_info, read_labels, resolve_image
+    from artuga.datasets.fused import BOX_COLUMNS, LABELS, read_dataset_info, read_image, read_labels, resolve_image
 
     info_ = read_dataset_info(data)
     df = read_labels(data / LABELS, data)
@@ -114,7 +117,7 @@ def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> 
         raise DataError("no images to preview", data / LABELS)
     pos = df[(df["objectness"] == 1) & (df["split"] == "train")]
     row = (pos if len(pos) else df).iloc[0]
-    _, image = read_image(resolve_image(data, row["image"]))
+    _, image = read_image(resolve_image(data, row["image"]), info_.image_size)
     boxes = np.array([row[BOX_COLUMNS].to_numpy(dtype=float)])
     config = dataclasses.replace(config, lidar_encoding=encoding)
     return write_preview(path, image, boxes, config, info_.channels, seed)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import typer
-from artuga.core.console import emit_json, info
+from artuga.core.console import emit_json, info, warn
 from artuga.core.errors import UsageError
 
 EXAMPLES = """
@@ -35,6 +35,8 @@ def bench(
     res = run_bench(
         preset, runs=runs, batch_runs=batch_runs, onnx=onnx, include_baseline=baseline, warmup=warmup, threads=threads
     )
+    if "skipped" in res:
+        warn(f"skipped {', '.join(res['skipped']['figures'])}: {res['skipped']['reason']}")
     if as_json:
         emit_json(res)
         return

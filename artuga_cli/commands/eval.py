@@ -18,6 +18,7 @@ from artuga.core.console import emit_json, err_console, info
 from artuga.core.errors import UsageError
 from artuga.metrics.settings import EvalSettings
 from artuga.model.options import ModelEvalOptions
+from artuga.options import seed_option
 
 if TYPE_CHECKING:
     from artuga.model.evaluation import ModelEval
@@ -197,8 +198,7 @@ def eval_(
     weather: bool = typer.Option(False, "--weather",
                                  help="Run the paper's weather restrictions (Table III) with artuga augment's "
                                  "transforms."),
-    seed: int = typer.Option(ModelEvalOptions.seed, "--seed",
-                             help="Seed of the --weather transforms (same seed, same numbers)."),
+    seed: int = seed_option(ModelEvalOptions.seed, help="Seed of the --weather transforms (same seed, same numbers)."),
     batch: int = typer.Option(ModelEvalOptions.batch, "--batch", min=1, help="Inference batch size (--model)."),
     device: str = typer.Option(ModelEvalOptions.device, "--device",
                                help="auto (cuda, mps, cpu), cpu, cuda or mps (--model)."),

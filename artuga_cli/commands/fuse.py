@@ -8,6 +8,7 @@ import typer
 from artuga.core.console import emit_json, info, progress, warn
 from artuga.core.errors import UsageError
 from artuga.fusion.options import FIT_MODES, RENDER_MODES, THERMAL_DEPTHS, FuseConfig
+from artuga.options import workers_option
 
 EXAMPLES = """
 Examples:
@@ -43,7 +44,7 @@ def fuse(
     out: Path = typer.Option(Path("dataset"), "--out",
                              help="Dataset folder to write (docs/formats.md#dataset); a rerun resumes."),
     size: int = typer.Option(FuseConfig.size, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
-    workers: int = typer.Option(1, "--workers", min=1, max=64, help="Worker processes (output does not depend on it)."),
+    workers: int | None = workers_option(),
     fit: str = typer.Option(FuseConfig.fit, "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
     thermal_range: str = typer.Option(_range_text(FuseConfig.thermal_range_k), "--thermal-range",
                                       help="Kelvin mapped onto 0-255 (LO-HI), or auto (per frame 1-99 %)."),
@@ -73,6 +74,13 @@ def fuse(
         raise UsageError(f"--lidar-render must be one of {', '.join(RENDER_MODES)} (got {lidar_render!r})")
     if max_range <= 0:
         raise UsageError("--max-range must be positive")
+    if preview is not None:
+        from artuga.core.io import check_output_file
+
+        check_output_file(preview)  # before the capture is fused, not after
+    from artuga.core.workers import resolve_workers
+
+    workers = resolve_workers(workers)
     config = FuseConfig(size=size, fit=fit, thermal_range_k=_parse_range(thermal_range),
                         thermal_depth=thermal_depth, lidar_render=lidar_render, lidar_densify=lidar_densify,
                         lidar_max_range=max_range)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from artuga.core.console import emit_json, info, is_quiet
+from artuga.options import seed_option, workers_option
 
 EXAMPLES = """
 Examples:
@@ -26,15 +27,17 @@ def pipeline(
     frames: int | None = typer.Option(None, "--frames", min=1, help="Training capture frames."),
     test_frames: int | None = typer.Option(None, "--test-frames", min=1, help="Held-out capture frames."),
     epochs: int | None = typer.Option(None, "--epochs", min=1, help="Training epochs."),
-    seed: int | None = typer.Option(None, "--seed", help="Seed for every stage."),
-    workers: int | None = typer.Option(None, "--workers", min=1, help="Worker processes for synth/fuse/augment."),
+    seed: int | None = seed_option(None, help="Seed for every stage (default 0, or the config's)."),
+    workers: int | None = workers_option(help="Worker processes for synth/fuse/augment (outputs do not depend "
+                                         "on it)."),
     only: str | None = typer.Option(None, "--only", help="Comma-separated stages to run (others are kept)."),
     force: bool = typer.Option(False, "--force", help="Redo stages that already finished."),
     as_json: bool = typer.Option(False, "--json", help="Print the stage summary as JSON on stdout."),
 ) -> None:
     """Run synth -> fuse -> split -> augment -> train -> eval (+ablation, weather) -> export -> land -> report.
 
-    Resumable: finished stages are kept on a rerun; an interrupted one is redone.
+    Resumable: finished stages are kept on a rerun; an interrupted one is resumed (fuse, train) or redone;
+    a stage whose settings changed is redone, and so is every stage after it that reads its outputs.
     """
     from artuga.pipeline import PipelineConfig, run_pipeline
     from artuga.report import write_report

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from artuga.core.console import emit_json, info
+from artuga.options import seed_option
 
 EXAMPLES = """
 Examples:
@@ -19,7 +20,7 @@ Examples:
 def split(
     data: Path = typer.Option(Path("dataset"), "--data", help="Fused dataset folder (docs/formats.md#dataset)."),
     ratios: str = typer.Option("80/10/10", "--ratios", help="train/val/test proportions."),
-    seed: int = typer.Option(0, "--seed", help="Random seed: same seed, same split."),
+    seed: int = seed_option(help="Random seed: same seed, same split."),
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout."),
 ) -> None:
     """Assign a stratified (by objectness) train/val/test split; augmented copies follow their source."""

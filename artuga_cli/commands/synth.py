@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, progress
 from artuga.datasets.synth.options import SynthConfig
-from artuga.options import parse_size
+from artuga.options import parse_size, seed_option, workers_option
 
 EXAMPLES = """
 Examples:
@@ -25,8 +25,8 @@ Examples:
 def synth(
     out: Path = typer.Option(..., "--out", help="Capture folder to create (docs/formats.md#capture)."),
     frames: int = typer.Option(..., "--frames", min=1, help="Number of frames to simulate."),
-    seed: int = typer.Option(SynthConfig.seed, "--seed", help="Random seed: same seed, same bytes."),
-    workers: int = typer.Option(1, "--workers", min=1, help="Worker processes (output does not depend on it)."),
+    seed: int = seed_option(SynthConfig.seed),
+    workers: int | None = workers_option(),
     resolution: str = typer.Option("x".join(map(str, SynthConfig.visual_size)), "--resolution",
                                    help="Visual camera size WxH (1440x1080 too)."),
     negatives: float = typer.Option(SynthConfig.negatives, "--negatives", min=0.0, max=1.0,
@@ -40,10 +40,16 @@ def synth(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Simulate a raw capture: visual/thermal PNGs, LiDAR PCDs, calibration.yaml, ground truth."""
+    from artuga.core.io import check_output_file, prepare_output_dir
+    from artuga.core.workers import resolve_workers
     from artuga.datasets.synth.generate import generate_capture
 
     size = parse_size(resolution, "--resolution")
     assert size is not None
+    prepare_output_dir(out, overwrite)  # checked before any frame is rendered, --preview too
+    if preview is not None:
+        check_output_file(preview)
+    workers = resolve_workers(workers)
     config = SynthConfig(frames=frames, seed=seed, visual_size=size, negatives=negatives, calibration=calibration)
 
     def bar(it, total):

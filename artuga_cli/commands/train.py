@@ -8,6 +8,7 @@ import typer
 from artuga.core.console import emit_json, info, progress
 from artuga.core.errors import UsageError
 from artuga.model.options import PRESETS, TrainOptions
+from artuga.options import seed_option
 
 D = TrainOptions  # the defaults of every option below
 
@@ -44,10 +45,11 @@ def parse_widths(text: str | None) -> tuple[int, int, int] | None:
 
 
 def train(
-    data: Path = typer.Option(
+    data: Path | None = typer.Option(
         D.data,
         "--data",
-        help="Fused dataset folder (docs/formats.md#dataset) with train and val splits. Default: ./dataset.",
+        help="Fused dataset folder (docs/formats.md#dataset) with train and val splits. Default: ./dataset; "
+        "with --resume the run's own dataset (another one is refused without --switch-data).",
     ),
     preset: str = typer.Option(D.preset, "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
     epochs: int | None = typer.Option(
@@ -68,8 +70,11 @@ def train(
         "--out",
         help="Run folder (default runs/train/<next free name>; with --resume: the latest run there).",
     ),
-    resume: bool = typer.Option(D.resume, "--resume", help="Continue RUNDIR/last.pt exactly."),
-    seed: int = typer.Option(D.seed, "--seed", help="Seed of initialization, shuffling and dropout."),
+    resume: bool = typer.Option(D.resume, "--resume", help="Continue RUNDIR/last.pt exactly, on the run's own "
+                                "dataset and options."),
+    switch_data: bool = typer.Option(D.switch_data, "--switch-data", help="With --resume: continue on --data "
+                                     "although the run was trained on another dataset."),
+    seed: int = seed_option(D.seed, help="Seed of initialization, shuffling and dropout."),
     device: str = typer.Option(D.device, "--device", help="auto (cuda, mps, cpu), cpu, cuda or mps."),
     workers: int = typer.Option(D.workers, "--workers", min=0,
                                 help="DataLoader worker processes (images are in memory)."),
@@ -111,6 +116,7 @@ def train(
         loss=loss,
         amp=amp,
         threads=threads,
+        switch_data=switch_data,
         overrides={k: v for k, v in overrides.items() if v is not None},
     )
     summary = run_train(opts, progress=lambda it, total, desc: progress(it, total, desc))

@@ -11,9 +11,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +19,7 @@ import cv2
 import numpy as np
 from artuga.core.errors import UsageError
 from artuga.core.io import atomic_dir, write_text_atomic
+from artuga.core.workers import worker_pool
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name, write_table
 from artuga.datasets.pcd import pcd_bytes
 from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration, sample_calibration_scene
@@ -126,14 +125,12 @@ def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: 
         for t in tasks:
             yield _work(t)
         return
-    ctx = get_context("spawn")
     # One BLAS/OpenMP thread per worker: the workers already use every core, and nested thread
     # pools oversubscribe them (spawned children read these variables when they import numpy).
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS})
     try:
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(config.seed, config.visual_size, str(root))) as pool:
+        with worker_pool(workers, _init_worker, (config.seed, config.visual_size, str(root)), "spawn") as pool:
             yield from pool.map(_work, tasks, chunksize=4)
     finally:
         for k, v in saved.items():
