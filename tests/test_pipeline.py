@@ -1,40 +1,89 @@
-"""`artuga pipeline` end to end on a tiny synthetic run: every stage, resume, failure, report."""
+"""`artuga pipeline` end to end on a tiny synthetic run: every stage, resume, failure, report, and
+kill -9 at a random point (real processes): nothing of ours keeps running, the rerun exits 0 and
+writes what an uninterrupted run writes (bytes; checkpoints: equal tensors)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
+import pandas as pd
 import pytest
+import torch
 import yaml
+from procs import interrupt, partials
+
+CONFIG = {"frames": 8, "test_frames": 4, "epochs": 3, "copies": 1, "workers": 2, "ablation": False,
+          "weather": False, "extra": {"synth": ["--resolution", "240x180"], "synth_test": ["--resolution",
+                                                                                          "240x180"]}}
+FOLDERS = ("capture", "capture_test", "dataset", "dataset_test", "dataset_aug", "figures", "eval")
+TIMED = {"report.json", "fuse_report.json"}  # they record how long things took
+
+
+def pipeline(*args: str | Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "artuga", "pipeline", *[str(a) for a in args]],
+                          capture_output=True, text=True, timeout=600)
+
+
+def outputs(out: Path) -> dict:
+    """What a pipeline run wrote, comparable across folders and runs (no timings, the folder as <OUT>)."""
+    found: dict = {}
+    for sub in FOLDERS:
+        for p in sorted((out / sub).rglob("*")):
+            if p.is_file() and p.name not in TIMED:
+                raw = p.read_bytes()
+                if p.suffix in (".yaml", ".json", ".csv", ".md"):
+                    raw = raw.replace(str(out).encode(), b"<OUT>")
+                found[str(p.relative_to(out))] = hashlib.sha256(raw).hexdigest()
+    found["vital.onnx"] = hashlib.sha256((out / "vital.onnx").read_bytes()).hexdigest()
+    found["results.csv"] = pd.read_csv(out / "run" / "results.csv").drop(columns="seconds").to_csv()
+    for name in ("best.pt", "last.pt"):
+        found[name] = {k: v.numpy().tobytes() for k, v in torch.load(out / "run" / name,
+                                                                     weights_only=True)["model"].items()}
+    return found
 
 
 @pytest.fixture(scope="module")
-def tiny_config(tmp_path_factory):
+def tiny_config(tmp_path_factory) -> Path:
     cfg = tmp_path_factory.mktemp("cfg") / "tiny.yaml"
-    cfg.write_text(yaml.safe_dump({"frames": 10, "test_frames": 5, "epochs": 1, "copies": 1, "workers": 2,
-                                   "ablation": False, "weather": False, "lander_episodes": 20}))
+    cfg.write_text(yaml.safe_dump(CONFIG))
     return cfg
 
 
-def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config):
-    out = tmp_path / "run"
-    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--json", "--quiet")
-    assert code == 0, err
-    status = json.loads(stdout)
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory, tiny_config) -> tuple[Path, dict]:
+    """One uninterrupted run: its folder and its --json summary."""
+    out = tmp_path_factory.mktemp("ref") / "run"
+    done = pipeline(tiny_config, "--out", out, "--json", "--quiet")
+    assert done.returncode == 0, done.stderr
+    return out, json.loads(done.stdout)
+
+
+def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config, finished):
+    ref, status = finished
     by_stage = {s["stage"]: s["status"] for s in status["stages"]}
     for stage in ("synth", "synth_test", "fuse", "fuse_test", "split", "augment", "train", "eval", "export"):
         assert by_stage[stage] == "done", (stage, by_stage)
     assert by_stage["ablation"] == "disabled"
-    assert (out / "capture" / "ground_truth.csv").exists()
-    assert (out / "dataset_aug" / "labels.csv").exists()
-    assert (out / "run" / "best.pt").exists()
-    assert (out / "vital.onnx").exists()
-    assert json.loads((out / "eval" / "metrics.json").read_text())["n_images"] == 5
-    page = (out / "report.html").read_text()
+    assert (ref / "capture" / "ground_truth.csv").exists()
+    assert (ref / "dataset_aug" / "labels.csv").exists()
+    assert (ref / "run" / "best.pt").exists()
+    assert (ref / "vital.onnx").exists()
+    assert json.loads((ref / "eval" / "metrics.json").read_text())["n_images"] == 4
+    page = (ref / "report.html").read_text()
     assert "artuga pipeline report" in page and "data:image" in page and "metrics.md" in page
 
-    # a rerun keeps every finished stage
-    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--json", "--quiet")
+    out = tmp_path / "run"
+    shutil.copytree(ref, out)
+    # a rerun keeps every finished stage, however --out is spelled
+    code, stdout, err = cli("pipeline", tiny_config, "--out", out / ".." / "run", "--json", "--quiet")
     assert code == 0, err
     kept = {s["stage"]: s["status"] for s in json.loads(stdout)["stages"]}
     assert kept["synth"] == "done (kept)" and kept["train"] == "done (kept)"
@@ -49,6 +98,71 @@ def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config):
 
     code, _, err = cli("report", out)
     assert code == 0 and (out / "report.html").exists()
+
+
+def test_changed_settings_redo_the_stage_and_those_after_it(cli, tmp_path, tiny_config, finished):
+    """Issue 9, 4: '--frames 20 --only synth,fuse' after a 12-frame run kept the 12-frame capture."""
+    out = tmp_path / "run"
+    shutil.copytree(finished[0], out)
+    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--frames", "6", "--only", "synth,fuse",
+                            "--json", "--quiet")
+    assert code == 0, err
+    stages = {s["stage"]: s["status"] for s in json.loads(stdout)["stages"]}
+    assert stages["synth"] == "done" and stages["fuse"] == "done", stages
+    assert len(pd.read_csv(out / "capture" / "frames.csv")) == 6
+    assert len(pd.read_csv(out / "dataset" / "labels.csv")) == 6
+    markers = {p.name for p in (out / ".pipeline").glob("*.json")}
+    # everything that read the old capture is stale now; the held-out branch is not
+    assert {"split.json", "augment.json", "train.json", "eval.json", "export.json"}.isdisjoint(markers)
+    assert {"synth_test.json", "fuse_test.json"} <= markers
+    # the next full run redoes them (and keeps the held-out capture)
+    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--frames", "6", "--json", "--quiet")
+    assert code == 0, err
+    stages = {s["stage"]: s["status"] for s in json.loads(stdout)["stages"]}
+    assert stages["synth_test"] == "done (kept)" and stages["train"] == "done", stages
+    n_train = int((pd.read_csv(out / "dataset" / "labels.csv")["split"] == "train").sum())
+    assert len(pd.read_csv(out / "dataset_aug" / "labels.csv")) == 6 + n_train  # --copies 1
+
+
+def test_pipeline_killed_in_training_resumes_and_force_works(tmp_path, tiny_config, finished):
+    """Issue 9, 1: kill -9 once run/last.pt existed; the rerun (also --only train --force) said 'run folder
+    is not empty'."""
+    out = tmp_path / "run"
+    code = interrupt(["pipeline", tiny_config, "--out", out], tmp_path, signal.SIGKILL,
+                     lambda: (out / "run" / "last.pt").exists(), timeout=300)
+    assert code == -signal.SIGKILL
+    assert not (out / ".pipeline" / "train.json").exists()
+    done = pipeline(tiny_config, "--out", out, "--json", "--quiet")
+    assert done.returncode == 0, done.stderr
+    train = next(s for s in json.loads(done.stdout)["stages"] if s["stage"] == "train")
+    assert train["status"] == "done" and train.get("resumed") and "--resume" in train["argv"]
+    assert outputs(out) == outputs(finished[0])
+    done = pipeline(tiny_config, "--out", out, "--only", "train", "--force", "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert not (out / ".pipeline" / "export.json").exists()  # the export of the old weights is stale
+    assert not partials(out)
+
+
+@pytest.mark.parametrize("seed", [7])
+def test_pipeline_killed_at_a_random_point(tmp_path, tiny_config, finished, seed):
+    """kill -9 once K stages have finished (K random) plus a random delay into the next one."""
+    out = tmp_path / "run"
+    rng = random.Random(seed)
+    k, delay = rng.randint(0, 8), rng.uniform(0, 2.0)
+    state = {"since": None}
+
+    def ready() -> bool:
+        finished_stages = [p for p in (out / ".pipeline").glob("*.json") if not p.name.endswith(".started.json")]
+        if state["since"] is None and len(finished_stages) >= k:
+            state["since"] = time.monotonic()
+        return state["since"] is not None and time.monotonic() - state["since"] >= delay
+
+    code = interrupt(["pipeline", tiny_config, "--out", out], tmp_path, signal.SIGKILL, ready, timeout=300)
+    assert code == -signal.SIGKILL, (k, delay)
+    done = pipeline(tiny_config, "--out", out, "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert outputs(out) == outputs(finished[0]), (k, delay)
+    assert not partials(out)
 
 
 def test_pipeline_bad_config_and_stage_names(cli, tmp_path):
