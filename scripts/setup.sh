@@ -1,13 +1,19 @@
 #!/usr/bin/env bash
 # Set up artuga on a fresh Debian machine with Python 3.11:
-#   scripts/setup.sh         runtime install into .venv
+#   scripts/setup.sh         runtime install into .venv: every command works (ONNX export included)
 #   scripts/setup.sh --dev   plus test tools and reference libraries (pytest, pycocotools, ...)
+# ARTUGA_VENV=DIR puts the environment elsewhere (.ci/run checks a runtime-only install that way).
 # Installs the Debian package libusb-1.0-0 that open3d needs at import time (as root,
 # or through sudo when available; otherwise it says what to run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extra=""
-[ "${1:-}" = "--dev" ] && extra="[dev]"
+case "${1:-}" in
+  "") ;;
+  --dev) extra="[dev]" ;;
+  *) echo "usage: scripts/setup.sh [--dev]" >&2; exit 2 ;;
+esac
+VENV="${ARTUGA_VENV:-.venv}"
 PY="${PYTHON:-python3.11}"
 command -v "$PY" >/dev/null 2>&1 || PY=python3
 
@@ -22,9 +28,13 @@ if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   fi
 fi
 
-[ -x .venv/bin/python ] || "$PY" -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
+[ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
+"$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
 # CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
-.venv/bin/python -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
-.venv/bin/python -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 | grep -v 'is ignored' || true
-.venv/bin/python -c "import artuga, torch, open3d, cv2; print('artuga', artuga.__version__, 'ready', file=__import__('sys').stderr)"
+"$VENV/bin/python" -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
+"$VENV/bin/python" -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 \
+  | grep -v -e 'is ignored' -e '^ *$' -e '\*\*\*\*' -e '!!' -e 'editable' -e 'Please be careful' -e 'to import/use' \
+    -e 'with strategy' -e 'Distutils' -e 'SetuptoolsDeprecationWarning' || true
+# fail here, not in the first command, when something the commands import is missing
+"$VENV/bin/python" -c "import artuga, torch, open3d, cv2, onnx, onnxruntime; import artuga.app
+print('artuga', artuga.__version__, 'ready in $VENV', file=__import__('sys').stderr)"

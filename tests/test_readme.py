@@ -1,0 +1,199 @@
+"""The README's commands, run as written, top to bottom, in one temporary folder, at miniature sizes.
+
+Which blocks run: every fenced block in README.md whose language is empty, bash, sh, shell or
+console and that has a line starting with ``artuga``, ``torchrun``, ``scripts/`` or ``.venv/``
+(so a block a later section adds is picked up by itself). Each block is one bash script
+(``set -euo pipefail``), run in order in the same folder (later blocks use what earlier ones
+wrote, as a reader following the README would), with this environment's ``artuga`` first on PATH
+and a copy of ``configs/``.
+
+Not run: a block preceded (blank lines allowed) by ``<!-- readme-test: skip REASON -->``;
+write the reason. Use it only for a block that cannot run here (hardware, a file no test can make).
+
+Miniature sizes: each command line is changed as MINIATURE says, nothing else:
+
+- ``scripts/setup.sh [--dev] &&`` -> ``true &&``: this suite runs in the environment the set-up made
+  (.ci/run runs the Quick start's set-up itself, on a fresh clone, before the suite);
+  ``.venv/bin/X`` -> ``X`` (this environment is on PATH); ``python -m pytest ...`` -> ``true``
+  (it is this suite);
+- ``--frames N`` -> at most 12, ``--test-frames N`` -> at most 4, ``--epochs E`` -> 1,
+  ``--copies K`` -> at most 1, ``--episodes N`` -> at most 20, ``--trials N`` -> at most 5,
+  ``--resolution WxH`` -> 320x240 when larger;
+- ``artuga pipeline`` without ``--frames`` gets ``--frames 12 --test-frames 4 --epochs 1``;
+  ``artuga train`` without ``--epochs`` or ``--resume`` gets ``--epochs 1``, and trains the tiny
+  preset where the line says ``--preset paper`` (the same code, 40x fewer parameters);
+- ``artuga bench`` times the tiny preset once, without the ViT-B/16 baseline
+  (``--preset tiny --runs 1 --batch-runs 1 --warmup 0 --no-baseline``).
+
+Files the README assumes the reader brings (INPUTS: a COCO ground truth and results) are written,
+small and valid, into the folder first.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SKIP = re.compile(r"<!--\s*readme-test:\s*skip\b\s*(.*?)\s*-->")
+COMMAND_START = re.compile(r"^(?:(?:artuga|torchrun)\b|scripts/|\.venv/)")
+LANGUAGES = {"", "bash", "sh", "shell", "console"}
+INPUTS = {  # files the README assumes the reader brings: small valid ones (a COCO ground truth and results)
+    "instances.json": {"images": [{"id": 1, "width": 64, "height": 48}, {"id": 2, "width": 64, "height": 48}],
+                       "categories": [{"id": 1, "name": "marker"}],
+                       "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [10, 8, 20, 16],
+                                        "area": 320, "iscrowd": 0}]},
+    "results.json": [{"image_id": 1, "category_id": 1, "bbox": [11, 8, 20, 15], "score": 0.9},
+                     {"image_id": 2, "category_id": 1, "bbox": [30, 20, 10, 10], "score": 0.3}],
+}
+CAPS = {"--frames": 12, "--test-frames": 4, "--copies": 1, "--episodes": 20, "--trials": 5}
+
+
+@dataclass
+class Block:
+    heading: str
+    line: int  # 1-based line of the opening fence
+    text: str
+    skip: str | None  # the reason, when marked not to run
+
+    @property
+    def id(self) -> str:
+        slug = re.sub(r"[^a-z0-9]+", "-", self.heading.lower()).strip("-")
+        return f"L{self.line}-{slug or 'top'}"
+
+
+def readme_blocks(text: str) -> list[Block]:
+    """The command blocks of a README, in order."""
+    blocks: list[Block] = []
+    heading, pending = "", None
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        mark = SKIP.search(line)
+        fence = re.match(r"^```\s*([A-Za-z]*)\s*$", line)
+        if mark:
+            pending = mark.group(1) or "marked not runnable"
+        elif fence:
+            start, body = i + 1, []
+            i += 1
+            while i < len(lines) and not lines[i].startswith("```"):
+                body.append(lines[i])
+                i += 1
+            if fence.group(1).lower() in LANGUAGES and any(COMMAND_START.match(b.strip()) for b in body):
+                blocks.append(Block(heading, start, "\n".join(body), pending))
+            pending = None
+        elif line.strip():
+            if line.startswith("#"):
+                heading = line.lstrip("#").strip().replace("`", "")
+            pending = None
+        i += 1
+    return blocks
+
+
+def _strip_comment(line: str) -> tuple[str, str]:
+    """Split off a trailing shell comment (a # after a blank, outside quotes)."""
+    quote = None
+    for i, ch in enumerate(line):
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#" and (i == 0 or line[i - 1].isspace()):
+            return line[:i].rstrip(), line[i:]
+    return line.rstrip(), ""
+
+
+def _segment(seg: str) -> str:
+    """MINIATURE for one simple command (its surrounding blanks kept)."""
+    core = seg.strip()
+    lead, trail = seg[: len(seg) - len(seg.lstrip())], seg[len(seg.rstrip()):]
+    words = core.split()
+    if not words:
+        return seg
+    if words[0] == "scripts/setup.sh" or ("pytest" in words and "-m" in words):
+        return f"{lead}true{trail}"
+    sub = words[words.index("artuga") + 1] if "artuga" in words[:-1] else ""
+    if sub == "pipeline" and "--frames" not in core:
+        core += " --frames 12 --test-frames 4 --epochs 1"
+    if sub == "train":
+        core = re.sub(r"--preset\s+paper", "--preset tiny", core)
+        if "--epochs" not in core and "--resume" not in core:
+            core += " --epochs 1"
+    if sub == "bench":
+        core = re.sub(r"\s*--preset\s+\S+", "", core)
+        core += " --preset tiny --runs 1 --batch-runs 1 --warmup 0 --no-baseline"
+    return f"{lead}{core}{trail}"
+
+
+def miniature(line: str) -> str:
+    """A README command line as the test runs it (see the module docstring)."""
+    code, _comment = _strip_comment(line)
+    if not code.strip():
+        return code
+    code = code.replace(".venv/bin/", "")
+    for flag, cap in CAPS.items():
+        code = re.sub(rf"({re.escape(flag)})(\s+|=)(\d+)", lambda m, c=cap: f"{m[1]}{m[2]}{min(int(m[3]), c)}",
+                      code)
+    code = re.sub(r"(--epochs)(\s+|=)\d+", r"\g<1>\g<2>1", code)
+
+    def smaller(m: re.Match) -> str:
+        w, h = int(m[3]), int(m[4])
+        return f"{m[1]}{m[2]}320x240" if w * h > 320 * 240 else m[0]
+
+    code = re.sub(r"(--resolution)(\s+|=)(\d+)x(\d+)", smaller, code)
+    parts = re.split(r"(&&|\|\||;)", code)
+    return "".join(p if p in ("&&", "||", ";") else _segment(p) for p in parts)
+
+
+BLOCKS = readme_blocks(README.read_text(encoding="utf-8"))
+
+
+def test_readme_has_command_blocks():
+    assert BLOCKS and "pipeline --out demo" in BLOCKS[0].text  # the Quick start comes first
+
+
+def test_miniature_rules():
+    assert miniature("scripts/setup.sh && .venv/bin/artuga pipeline --out demo      # set up") == \
+        "true && artuga pipeline --out demo --frames 12 --test-frames 4 --epochs 1"
+    assert miniature("scripts/setup.sh --dev && .venv/bin/python -m pytest -q") == "true && true"
+    assert miniature("artuga synth --out c --frames 914 --resolution 1440x1080") == \
+        "artuga synth --out c --frames 12 --resolution 320x240"
+    assert miniature("artuga train --data d --out runs/t") == "artuga train --data d --out runs/t --epochs 1"
+    assert miniature("artuga train --out runs/t --resume   # continues") == "artuga train --out runs/t --resume"
+    assert "--preset tiny" in miniature("artuga bench --preset paper --json")
+    marked = readme_blocks("<!-- readme-test: skip needs a GPU -->\n\n```bash\nartuga train --device cuda\n```\n"
+                           "```\nartuga_cli/   the package\n```\n```bash\nartuga split\n```\n")
+    assert [(b.text, b.skip) for b in marked] == [("artuga train --device cuda", "needs a GPU"),
+                                                  ("artuga split", None)]
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("readme")
+    shutil.copytree(ROOT / "configs", root / "configs")
+    for name, content in INPUTS.items():
+        (root / name).write_text(json.dumps(content))
+    return root
+
+
+@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
+def test_readme_block_runs(block, folder):
+    if block.skip:
+        pytest.skip(f"README line {block.line}: {block.skip}")
+    script = "set -euo pipefail\n" + "\n".join(miniature(ln) for ln in block.text.splitlines()) + "\n"
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    done = subprocess.run(["bash", "-c", script], cwd=folder, env=env, capture_output=True, text=True,
+                          timeout=900)
+    assert done.returncode == 0, (f"README block at line {block.line} ({block.heading}) failed "
+                                  f"(exit {done.returncode}) as run:\n{script}\n--- stderr (end) ---\n"
+                                  f"{done.stderr[-3000:]}")
