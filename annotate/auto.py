@@ -106,18 +106,16 @@ def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: 
     could fall either side). open3d's plane RANSAC in the LiDAR detector is not bit-reproducible from
     run to run, so a LiDAR pose can still move by a fraction of a millimetre; the labels do not."""
     import os
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+
+    from artuga.core.workers import worker_pool
 
     init = (str(root), calib, options.min_confidence, listed, str(views))
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS})  # read by the spawned children when they import numpy
-    pool = ProcessPoolExecutor(options.workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                               initargs=init)
-    try:
-        yield from pool.map(_work, jobs, chunksize=2)
+    try:  # the workers die with this process (kill -9 included) and are killed when this fails
+        with worker_pool(options.workers, _init_worker, init, "spawn") as pool:
+            yield from pool.map(_work, jobs, chunksize=2)
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)

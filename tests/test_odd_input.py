@@ -99,7 +99,7 @@ def test_every_seed_option_is_the_one_seed_type():
 
 def test_workers_default_to_the_cores_this_process_may_use(tmp_path):
     """--workers not given: as many workers as CPUs in our affinity mask (taskset), not a fixed 1 or 2."""
-    for where in ("synth synth", "fuse fuse", "augment augment", "pipeline pipeline"):
+    for where in ("synth synth", "fuse fuse", "augment augment", "pipeline pipeline", "annotate auto"):
         assert _params("workers")[where].default is None, where
     cmd = [sys.executable, "-m", "artuga", "synth", "--out", tmp_path / "cap", "--frames", "1", "--resolution",
            "64x48", "--json", "--quiet"]

@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 from artuga.annotate.options import EXPORT_FORMATS, IMPORT_FORMATS, AutoOptions
 from artuga.core.console import emit_json, info, progress
+from artuga.options import workers_option
 
 annotate_app = typer.Typer(
     help="Label captures from the marker's visual, thermal and LiDAR signatures, review the labels in a page, "
@@ -46,16 +47,16 @@ def auto(
     capture: Path = typer.Option(..., "--capture", help="Capture folder (docs/formats.md#capture)."),
     min_confidence: float = typer.Option(_AUTO.min_confidence, "--min-confidence",
                                          help="Positives at this confidence or above are auto-accepted (0..1)."),
-    workers: int = typer.Option(_AUTO.workers, "--workers", min=1, max=64,
-                                help="Worker processes (the files do not depend on it)."),
+    workers: int | None = workers_option(help="Worker processes (the files do not depend on it)."),
     overwrite: bool = typer.Option(_AUTO.overwrite, "--overwrite",
                                    help="Replace an existing ground_truth.csv / annotations.csv."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
     """Auto-annotate a capture."""
     from artuga.annotate.auto import annotate_capture
+    from artuga.core.workers import resolve_workers
 
-    options = AutoOptions(min_confidence=min_confidence, workers=workers, overwrite=overwrite)
+    options = AutoOptions(min_confidence=min_confidence, workers=resolve_workers(workers), overwrite=overwrite)
     summary = annotate_capture(capture, options, progress=lambda it, n: progress(it, n, "annotate"))
     if as_json:
         emit_json(summary)
