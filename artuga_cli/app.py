@@ -46,6 +46,7 @@ COMMAND_MODULES = [
     "artuga.commands.eval",
     "artuga.commands.bench",
     "artuga.commands.export",
+    "artuga.commands.land",
     "artuga.commands.pipeline",
 ]
 

@@ -8,8 +8,9 @@ horizontal moves never end it, so ``max_episode_steps`` (registration, a TimeLim
 wrapper) truncates it. ``info["is_success"]`` is set on the last step: touched down in the
 landing zone. The reward is :mod:`artuga.model.lander.reward`.
 
-Starts are uniform over the grid's cells with an altitude of at least ``start_min_z_m``
-(one cell by default), drawn from the generator that ``reset(seed=...)`` seeds.
+Starts are uniform over the grid's cells (``start_xy_m``, ``start_min_z_m``, ``start_max_z_m``
+narrow them; by default every cell at least one cell above the ground), drawn from the
+generator that ``reset(seed=...)`` seeds.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class EnvOptions:
     reward: RewardOptions = field(default_factory=RewardOptions)
     start_min_z_m: float | None = None  # None: one cell above the ground
     start_max_z_m: float | None = None  # None: the top of the grid
+    start_xy_m: float | None = None  # half-width of the square of start cells; None: the whole grid
     max_steps: int | None = None  # None: Grid.default_max_steps() (100 at 1 m)
 
     @property
@@ -84,6 +86,8 @@ class LandingEnv(gym.Env):
         lo = opts.start_min_z_m if opts.start_min_z_m is not None else g.resolution
         hi = opts.start_max_z_m if opts.start_max_z_m is not None else g.z_limit
         self._z_cells = (max(1, int(round(lo / g.resolution))), min(g.n_z, int(round(hi / g.resolution))))
+        xy = opts.start_xy_m if opts.start_xy_m is not None else g.xy_limit
+        self._xy_cells = min(g.n_xy, int(round(xy / g.resolution)))
         if self._z_cells[0] > self._z_cells[1]:
             raise ValueError(f"empty start altitude range {lo}..{hi} m")
         self.cell = np.zeros(3, dtype=np.int64)
@@ -97,7 +101,7 @@ class LandingEnv(gym.Env):
         if options and options.get("start") is not None:
             cell = self.grid.snap(np.asarray(options["start"], dtype=np.float64))
         else:
-            n = self.grid.n_xy
+            n = self._xy_cells
             xy = self.np_random.integers(-n, n + 1, size=2)
             z = self.np_random.integers(self._z_cells[0], self._z_cells[1] + 1)
             cell = np.array([xy[0], xy[1], z], dtype=np.int64)

@@ -103,6 +103,17 @@ class Wind:
         return self.mean + self.gust
 
 
+def safe_behaviour(misses: int, altitude_m: float, resolution: float, top_m: float, hold_decisions: int) -> str:
+    """What to do on the ``misses``-th decision in a row without a state: "hold" (hover where it is)
+    for the first ``hold_decisions``, then "climb" one cell per decision to widen the camera's view,
+    and "abort" (hand over to the pilot) once at the top of the grid."""
+    if misses <= hold_decisions:
+        return "hold"
+    if altitude_m < top_m - 0.5 * resolution:
+        return "climb"
+    return "abort"
+
+
 def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
     n = float(np.linalg.norm(v))
     return v if n <= limit or n == 0 else v * (limit / n)
@@ -128,17 +139,15 @@ def fly(policy: Policy, start: np.ndarray, opts: FlightOptions, rng: np.random.G
         entry: dict[str, Any] = {"t": t, "position": p.copy()}
         if est is None or not np.all(np.isfinite(est)):
             misses += 1
-            top = grid.z_limit
-            if misses <= opts.hold_decisions:
-                waypoint, entry["safe"] = odo.copy(), "hold"
-            elif p[2] < top - 0.5 * grid.resolution:
-                waypoint, entry["safe"] = odo + np.array([0.0, 0.0, grid.resolution]), "climb"
-                waypoint[2] = min(waypoint[2], top)
-            else:
+            mode = safe_behaviour(misses, float(odo[2]), grid.resolution, grid.z_limit, opts.hold_decisions)
+            if mode == "abort":
                 trial.outcome = "lost"
-                trial.log.append({**entry, "safe": "abort"})
+                trial.log.append({**entry, "safe": mode})
                 return False
-            entry["waypoint"] = waypoint.copy()
+            waypoint = odo.copy()
+            if mode == "climb":
+                waypoint[2] = min(odo[2] + grid.resolution, grid.z_limit)
+            entry.update(safe=mode, waypoint=waypoint.copy())
             trial.log.append(entry)
             return True
         misses = 0

@@ -1,0 +1,182 @@
+"""`artuga land`: the DQN lander (docs/lander.md): train, fly in simulation, replay detections.
+
+`artuga land --replay detections.csv --policy P --calibration C --out actions.csv` is handled
+by the group's callback when no subcommand is given (the contract's form).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import typer
+from artuga.core.console import emit_json, info, progress
+from artuga.core.errors import UsageError
+
+TRAIN_EXAMPLES = """
+Examples:
+
+  artuga land train --out lander.pt                      # 1 m grid, paper recipe, stops on the rule
+
+  artuga land train --out lander_025.pt --resolution 0.25 --seed 3 --json
+"""
+
+SIM_EXAMPLES = """
+Examples:
+
+  artuga land sim --policy lander.pt --trials 1000 --json
+
+  artuga land sim --policy lander.pt --wind 4 --out sim_wind4    # sim.json, trials.csv, trajectories.png
+"""
+
+REPLAY_EXAMPLES = """
+Examples:
+
+  artuga predict --model runs/train/exp/best.pt --capture capture --out detections.csv
+
+  artuga land --replay detections.csv --policy lander.pt --calibration capture/calibration.yaml --out actions.csv
+
+  artuga land --replay detections.csv --policy lander.pt --image-size 720x540 --fov 45 --out actions.csv
+"""
+
+land_app = typer.Typer(
+    help="The DQN lander (paper §II-B): `land train` a policy on the grid, `land sim` fly it in continuous "
+    "space with wind and sensor noise, `land --replay` turn recorded detections into actions.\n\n" + REPLAY_EXAMPLES,
+    invoke_without_command=True,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _defaults():
+    from dataclasses import fields
+
+    from artuga.model.lander.dqn import DQNOptions
+    from artuga.model.lander.env import EnvOptions
+    from artuga.model.lander.flight import FlightOptions
+    from artuga.model.lander.replay import ReplayOptions
+
+    def d(cls):
+        return {f.name: f.default for f in fields(cls) if not callable(f.default_factory)}  # type: ignore[misc]
+
+    return d(DQNOptions), d(EnvOptions), d(FlightOptions), d(ReplayOptions)
+
+
+_DQN, _ENV, _FLIGHT, _REPLAY = _defaults()
+
+
+@land_app.callback()
+def land(
+    ctx: typer.Context,
+    replay: Path | None = typer.Option(None, "--replay", help="detections.csv to replay "
+                                       "(docs/formats.md#detections)."),
+    policy: Path | None = typer.Option(None, "--policy", help="Policy file from `artuga land train`."),
+    calibration: Path | None = typer.Option(None, "--calibration", help="calibration.yaml of the visual camera."),
+    image_size: str | None = typer.Option(None, "--image-size", help="WxH of the visual camera (with --fov, "
+                                          "instead of --calibration)."),
+    fov: float | None = typer.Option(None, "--fov", help="Horizontal field of view in degrees (with --image-size)."),
+    out: Path | None = typer.Option(None, "--out", help="actions.csv to write (and <stem>_path.png beside it)."),
+    conf: float = typer.Option(_REPLAY["conf"], "--conf", help="A detection is confident at score >= conf."),
+    resolution: float | None = typer.Option(None, "--resolution", help="Refuse a policy for another grid (m)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """The DQN lander."""
+    if ctx.invoked_subcommand is not None:
+        if replay is not None:
+            raise click.UsageError("--replay is used without a subcommand: artuga land --replay ...", ctx=ctx)
+        return
+    if replay is None:
+        click.echo(ctx.get_help(), err=True)
+        raise typer.Exit(2)
+    missing = [name for name, value in (("--policy", policy), ("--out", out)) if value is None]
+    if calibration is None and (image_size is None or fov is None):
+        missing.append("--calibration (or --image-size and --fov)")
+    if missing:
+        raise click.UsageError(f"--replay needs {', '.join(missing)}", ctx=ctx)
+    if not 0.0 <= conf <= 1.0:
+        raise UsageError(f"--conf must be in [0, 1] (got {conf})")
+    import numpy as np
+    from artuga.model.lander.workflow import replay_to_files
+
+    if calibration is not None:
+        from artuga.fusion.calibration import load_calibration
+
+        cam = load_calibration(calibration).visual
+        K, dist = np.asarray(cam.K, float), np.asarray(cam.dist, float)
+    else:
+        from artuga.options import parse_size
+
+        w, h = parse_size(image_size)  # type: ignore[misc]
+        if not 0 < fov < 180:  # type: ignore[operator]
+            raise UsageError(f"--fov must be in (0, 180) degrees (got {fov})")
+        f = (w / 2.0) / np.tan(np.radians(fov) / 2.0)
+        K, dist = np.array([[f, 0.0, w / 2.0 - 0.5], [0.0, f, h / 2.0 - 0.5], [0.0, 0.0, 1.0]]), None
+    summary = replay_to_files(policy, replay, K, dist, out, conf, resolution)  # type: ignore[arg-type]
+    info(f"wrote {summary['out']} ({summary['frames']} frames: "
+         + ", ".join(f"{v} {k}" for k, v in summary["modes"].items()) + f") and {summary['figure']}")
+    if as_json:
+        emit_json(summary)
+
+
+def train_cmd(
+    out: Path = typer.Option(Path("lander.pt"), "--out", help="Policy file to write."),
+    episodes: int = typer.Option(_DQN["episodes"], "--episodes", min=1, help="At most this many episodes."),
+    resolution: float = typer.Option(_ENV["resolution"], "--resolution", help="Grid resolution: 1, 0.5 or 0.25 m."),
+    seed: int = typer.Option(_DQN["seed"], "--seed", help="Seed of initialisation, exploration and starts."),
+    threads: int = typer.Option(_DQN["threads"], "--threads", min=1, help="torch CPU threads (1 is fastest "
+                                "for this small network, measured)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Train the DQN lander on the grid (paper Table V; stops on the min/mean net return of greedy episodes)."""
+    from artuga.model.lander.grid import RESOLUTIONS
+
+    if resolution not in RESOLUTIONS:
+        raise UsageError(f"--resolution must be one of {', '.join(f'{r:g}' for r in RESOLUTIONS)} (got {resolution})")
+    from artuga.model.lander.dqn import DQNOptions
+    from artuga.model.lander.env import EnvOptions
+    from artuga.model.lander.workflow import train_to_files
+
+    summary = train_to_files(out, EnvOptions(resolution=resolution),
+                             DQNOptions(episodes=episodes, seed=seed, threads=threads),
+                             progress=lambda it, total, desc: progress(it, total, desc), eval_starts=1000)
+    info(f"wrote {out}: {summary['episodes']} episodes, {summary['total_steps']} steps, {summary['seconds']:.1f} s"
+         + (" (stopping rule met)" if summary["stopped_early"] else " (episode limit)")
+         + f"; greedy success on 1000 grid starts {summary['grid_success_rate']:.3f}")
+    if as_json:
+        emit_json(summary)
+
+
+def sim_cmd(
+    policy: Path = typer.Option(..., "--policy", help="Policy file from `artuga land train`."),
+    trials: int = typer.Option(100, "--trials", min=1, help="Number of flights."),
+    wind: float = typer.Option(_FLIGHT["wind_mps"], "--wind", min=0.0, help="Mean wind (m/s), random direction "
+                               "per flight, plus gusts of gust-ratio x wind (std)."),
+    gust_ratio: float = typer.Option(_FLIGHT["gust_ratio"], "--gust-ratio", min=0.0, help="Gust std / mean wind."),
+    noise: float = typer.Option(_FLIGHT["noise_m"], "--noise", min=0.0, help="Position sensor noise std (m), "
+                                "RTK-like by default."),
+    seed: int = typer.Option(0, "--seed", help="Seed of starts, wind and noise."),
+    out: Path | None = typer.Option(None, "--out", help="Folder for sim.json, trials.csv, trajectories.png."),
+    overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="Replace an existing --out folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print success_rate, mean_deviation_m, p95_deviation_m, "
+                                 "mean_steps (and more) on stdout."),
+) -> None:
+    """Fly a policy in continuous space: position controller, wind with gusts, sensor noise."""
+    from artuga.model.lander.flight import FlightOptions
+    from artuga.model.lander.policy import load_policy
+    from artuga.model.lander.workflow import sim_to_files
+
+    pol = load_policy(policy)
+    opts = FlightOptions(wind_mps=wind, gust_ratio=gust_ratio, noise_m=noise)
+    summary = sim_to_files(pol, trials, opts, seed, out, progress=lambda it, total, desc: progress(it, total, desc),
+                           overwrite=overwrite, extra={"policy": str(policy)})
+    dev = summary["mean_deviation_m"]
+    info(f"{trials} flights: success {summary['success_rate']:.3f}, mean deviation "
+         + (f"{dev:.3f} m" if dev is not None else "n/a") + f", mean {summary['mean_steps']:.1f} decisions"
+         + (f"; wrote {out}" if out is not None else ""))
+    if as_json:
+        emit_json(summary)
+
+
+def register(app: typer.Typer) -> None:
+    land_app.command("train", help=(train_cmd.__doc__ or "") + "\n\n" + TRAIN_EXAMPLES)(train_cmd)
+    land_app.command("sim", help=(sim_cmd.__doc__ or "") + "\n\n" + SIM_EXAMPLES)(sim_cmd)
+    app.add_typer(land_app, name="land", short_help="DQN lander: train, sim, --replay detections.")

@@ -1,0 +1,140 @@
+"""``artuga land --replay``: run a policy over recorded detections (docs/lander.md#replay).
+
+Reads detections.csv (docs/formats.md#detections: ``frame,timestamp,altitude_m,score,xmin,
+ymin,xmax,ymax`` in visual-camera pixels), turns each confident detection into a state
+through the camera model and the altitude (:func:`artuga.model.lander.grid.pixel_to_state`),
+and writes actions.csv: per frame the state, the snapped cell, the action, its five
+Q-values and the next waypoint. A frame without a confident detection (score below
+``conf``, no box, no altitude) gets the safe behaviour of the simulator (hold, then climb)
+and says so in ``mode`` and ``reason``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from artuga.core.errors import DataError
+from artuga.model.lander.flight import FlightOptions, safe_behaviour
+from artuga.model.lander.grid import ACTION_DELTAS, ACTION_NAMES, R_BODY_CAMERA_NADIR, box_centre, pixel_to_state
+from artuga.model.lander.policy import Policy
+
+DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
+ACTION_COLUMNS = (["frame", "timestamp", "altitude_m", "score", "mode", "reason", "dx_m", "dy_m", "dz_m",
+                   "cell_x", "cell_y", "cell_z", "action"] + [f"q_{a}" for a in ACTION_NAMES]
+                  + ["wp_x_m", "wp_y_m", "wp_z_m"])
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    conf: float = 0.5  # a detection is confident at score >= conf (docs/metrics.md: tau)
+    hold_decisions: int = FlightOptions.hold_decisions
+
+
+def read_detections(path: str | Path) -> pd.DataFrame:
+    """Read and check detections.csv; one-line DataError naming the file and row (header = row 1)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("detections file not found", path)
+    try:
+        df = pd.read_csv(path, dtype={"frame": str}, keep_default_na=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"cannot parse CSV ({(str(exc).splitlines() or [''])[0]})", path) from exc
+    missing = [c for c in DETECTION_COLUMNS if c not in df.columns]
+    if missing:
+        raise DataError(f"missing columns {', '.join(missing)} (need {','.join(DETECTION_COLUMNS)})", path)
+    if len(df) == 0:
+        raise DataError("no detections (the file has a header only)", path)
+    for col in DETECTION_COLUMNS[1:]:
+        values = pd.to_numeric(df[col], errors="coerce")
+        bad = values.isna() & df[col].notna()
+        if bad.any():
+            i = int(np.flatnonzero(bad.to_numpy())[0])
+            raise DataError(f"row {i + 2}: {col} is not a number ({df[col].iloc[i]!r})", path)
+        df[col] = values.astype(np.float64)
+    frames = df["frame"].fillna("")
+    if (frames == "").any():
+        raise DataError(f"row {int(np.flatnonzero((frames == '').to_numpy())[0]) + 2}: frame is empty", path)
+    dup = frames.duplicated()
+    if dup.any():
+        i = int(np.flatnonzero(dup.to_numpy())[0])
+        raise DataError(f"row {i + 2}: frame {frames.iloc[i]!r} is listed twice", path)
+    ts = df["timestamp"].to_numpy()
+    if not np.isfinite(ts).all():
+        raise DataError(f"row {int(np.flatnonzero(~np.isfinite(ts))[0]) + 2}: timestamp is empty", path)
+    back = np.flatnonzero(np.diff(ts) < 0)
+    if len(back):
+        i = int(back[0]) + 1
+        raise DataError(f"row {i + 2}: timestamp {ts[i]:g} goes backwards (previous row {ts[i - 1]:g})", path)
+    alt = df["altitude_m"].to_numpy()
+    neg = np.flatnonzero(alt < 0)
+    if len(neg):
+        raise DataError(f"row {int(neg[0]) + 2}: altitude_m {alt[neg[0]]:g} is negative", path)
+    score = df["score"].to_numpy()
+    out = np.flatnonzero((score < 0) | (score > 1))
+    if len(out):
+        raise DataError(f"row {int(out[0]) + 2}: score {score[out[0]]:g} is outside [0, 1]", path)
+    box = df[["xmin", "ymin", "xmax", "ymax"]].to_numpy()
+    full = np.isfinite(box).all(1)
+    partial = np.isfinite(box).any(1) & ~full
+    if partial.any():
+        raise DataError(f"row {int(np.flatnonzero(partial)[0]) + 2}: box has empty cells (all four or none)", path)
+    inverted = full & ((box[:, 2] < box[:, 0]) | (box[:, 3] < box[:, 1]))
+    if inverted.any():
+        raise DataError(f"row {int(np.flatnonzero(inverted)[0]) + 2}: box needs xmin <= xmax and ymin <= ymax", path)
+    df["frame"] = frames
+    return df[DETECTION_COLUMNS].reset_index(drop=True)
+
+
+def replay(policy: Policy, detections: pd.DataFrame, K: np.ndarray, dist: np.ndarray | None,
+           opts: ReplayOptions = ReplayOptions(), R_body_camera: np.ndarray = R_BODY_CAMERA_NADIR) -> pd.DataFrame:
+    """actions.csv rows (ACTION_COLUMNS) for every detection row, in order."""
+    grid = policy.grid
+    det = detections
+    box = det[["xmin", "ymin", "xmax", "ymax"]].to_numpy(np.float64)
+    alt = det["altitude_m"].to_numpy(np.float64)
+    score = det["score"].to_numpy(np.float64)
+    has_box = np.isfinite(box).all(1)
+    states = np.full((len(det), 3), np.nan)
+    ok = has_box & np.isfinite(alt) & (score >= opts.conf)
+    if ok.any():
+        states[ok] = pixel_to_state(box_centre(box[ok]), alt[ok], K, dist, R_body_camera)
+    ok &= np.isfinite(states).all(1)
+    rows = []
+    misses = 0
+    for i in range(len(det)):
+        row: dict[str, object] = {c: det[c].iloc[i] for c in ("frame", "timestamp", "altitude_m", "score")}
+        if ok[i]:
+            misses = 0
+            action, q, cell = policy.act(states[i])
+            wp = grid.metres(cell + ACTION_DELTAS[action])
+            row.update(mode="policy", reason="", dx_m=states[i, 0], dy_m=states[i, 1], dz_m=states[i, 2],
+                       cell_x=int(cell[0]), cell_y=int(cell[1]), cell_z=int(cell[2]), action=ACTION_NAMES[action],
+                       wp_x_m=wp[0], wp_y_m=wp[1], wp_z_m=wp[2])
+            row.update({f"q_{a}": float(v) for a, v in zip(ACTION_NAMES, q, strict=True)})
+        else:
+            misses += 1
+            if not np.isfinite(alt[i]):
+                reason = "no altitude"
+            elif not np.isfinite(score[i]) or not has_box[i]:
+                reason = "no detection"
+            elif score[i] < opts.conf:
+                reason = f"score {score[i]:.3f} < {opts.conf:g}"
+            else:
+                reason = "box does not meet the ground"
+            z = alt[i] if np.isfinite(alt[i]) else np.nan
+            mode = safe_behaviour(misses, float(z) if np.isfinite(z) else 0.0, grid.resolution, grid.z_limit,
+                                  opts.hold_decisions)
+            wp_z = min(z + grid.resolution, grid.z_limit) if mode == "climb" else z
+            row.update(mode=mode, reason=reason, action=mode, wp_z_m=wp_z)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=ACTION_COLUMNS)
+
+
+def write_actions(path: str | Path, actions: pd.DataFrame) -> None:
+    from artuga.core.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        actions.to_csv(tmp, index=False, float_format="%.6f")
