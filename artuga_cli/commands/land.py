@@ -50,10 +50,7 @@ land_app = typer.Typer(
 def _defaults():
     from dataclasses import fields
 
-    from artuga.model.lander.dqn import DQNOptions
-    from artuga.model.lander.env import EnvOptions
-    from artuga.model.lander.flight import FlightOptions
-    from artuga.model.lander.replay import ReplayOptions
+    from artuga.model.lander_options import DQNOptions, EnvOptions, FlightOptions, ReplayOptions
 
     def d(cls):
         return {f.name: f.default for f in fields(cls) if not callable(f.default_factory)}  # type: ignore[misc]
@@ -127,13 +124,12 @@ def train_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Train the DQN lander on the grid (paper Table V; stops on the min/mean net return of greedy episodes)."""
-    from artuga.model.lander.grid import RESOLUTIONS
+    from artuga.model.lander_options import RESOLUTIONS
 
     if resolution not in RESOLUTIONS:
         raise UsageError(f"--resolution must be one of {', '.join(f'{r:g}' for r in RESOLUTIONS)} (got {resolution})")
-    from artuga.model.lander.dqn import DQNOptions
-    from artuga.model.lander.env import EnvOptions
     from artuga.model.lander.workflow import train_to_files
+    from artuga.model.lander_options import DQNOptions, EnvOptions
 
     summary = train_to_files(out, EnvOptions(resolution=resolution),
                              DQNOptions(episodes=episodes, seed=seed, threads=threads),
@@ -160,9 +156,9 @@ def sim_cmd(
                                  "mean_steps (and more) on stdout."),
 ) -> None:
     """Fly a policy in continuous space: position controller, wind with gusts, sensor noise."""
-    from artuga.model.lander.flight import FlightOptions
     from artuga.model.lander.policy import load_policy
     from artuga.model.lander.workflow import sim_to_files
+    from artuga.model.lander_options import FlightOptions
 
     pol = load_policy(policy)
     opts = FlightOptions(wind_mps=wind, gust_ratio=gust_ratio, noise_m=noise)

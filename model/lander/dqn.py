@@ -19,52 +19,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from artuga.model.lander.env import EnvOptions
+from artuga.model.lander_options import DQNOptions, EnvOptions
 from torch import nn
 
 HIDDEN = (256, 256, 128)  # paper §II-B: 3 -> 256 -> 256 -> 128 -> 5
 
-
-@dataclass(frozen=True)
-class DQNOptions:
-    """The training recipe; defaults are the paper's Table V plus our measured choices."""
-
-    episodes: int = 5000
-    seed: int = 0
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.1
-    epsilon_decay: float = 0.005  # per episode (docs/formats.md: the paper's schedule)
-    gamma: float = 0.99
-    lr: float = 1e-3
-    batch: int = 32
-    tau: float = 0.01
-    target_every: int = 1  # soft update every N gradient steps
-    buffer: int = 50_000
-    learning_starts: int = 1000  # environment steps of random warm-up before the first update
-    train_every: int = 1  # environment steps per gradient step
-    loss: str = "huber"  # huber (smooth L1) or mse
-    eval_every: int = 25  # episodes between greedy evaluations of the stopping rule
-    eval_episodes: int = 100  # the stopping window: greedy episodes from fixed starts
-    eval_seed: int = 7919  # seed of the evaluation starts (never a test seed)
-    stop_min_net_return: float = 0.0  # every window episode's net return at least this
-    stop_mean_net_return: float = 250.0  # and their mean at least this
-    threads: int = 1  # torch CPU threads: 1 is fastest for this network (measured)
-
-    def __post_init__(self) -> None:
-        if self.loss not in ("huber", "mse"):
-            raise ValueError(f"loss must be huber or mse (got {self.loss!r})")
-        for name in ("episodes", "batch", "buffer", "train_every", "target_every", "eval_every",
-                     "eval_episodes", "threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1 (got {getattr(self, name)})")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 class QNetwork(nn.Module):

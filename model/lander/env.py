@@ -15,7 +15,7 @@ generator that ``reset(seed=...)`` seeds.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from typing import Any
 
 import gymnasium as gym
@@ -28,38 +28,11 @@ from artuga.model.lander.reward import (
     shaping_step,
     touchdown_reward,
 )
+from artuga.model.lander_options import EnvOptions
 
 ENV_ID = "artuga/Landing-v0"
+__all__ = ["ENV_ID", "EnvOptions", "LandingEnv", "render_top_side"]
 
-
-@dataclass(frozen=True)
-class EnvOptions:
-    """Everything that defines the task; the policy file records it."""
-
-    resolution: float = 1.0
-    reward: RewardOptions = field(default_factory=RewardOptions)
-    start_min_z_m: float | None = None  # None: one cell above the ground
-    start_max_z_m: float | None = None  # None: the top of the grid
-    start_xy_m: float | None = None  # half-width of the square of start cells; None: the whole grid
-    max_steps: int | None = None  # None: Grid.default_max_steps() (100 at 1 m)
-
-    @property
-    def grid(self) -> Grid:
-        return Grid(self.resolution)
-
-    def episode_limit(self) -> int:
-        return self.grid.default_max_steps() if self.max_steps is None else int(self.max_steps)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["reward"] = self.reward.to_dict()
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> EnvOptions:
-        d = dict(d)
-        d["reward"] = RewardOptions.from_dict(d.get("reward", {}))
-        return cls(**d)
 
 
 class LandingEnv(gym.Env):

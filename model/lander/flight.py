@@ -24,38 +24,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 from artuga.model.lander.grid import ACTION_DELTAS, DESCEND
 from artuga.model.lander.policy import Policy
+from artuga.model.lander_options import PAD_HALF_M, FlightOptions
 
-PAD_HALF_M = 0.6  # the ArTuga pad is 1.2 m square (datasets/synth/marker.py PAD_SIZE)
+__all__ = ["PAD_HALF_M", "FlightOptions", "Observer", "Trial", "fly", "rtk_observer", "safe_behaviour", "simulate",
+           "summarise"]
 
-
-@dataclass(frozen=True)
-class FlightOptions:
-    dt: float = 0.05  # control period (s)
-    max_speed_xy: float = 1.0  # m/s
-    max_speed_z: float = 0.5  # m/s
-    max_accel: float = 3.0  # m/s^2 (about 17 degrees of tilt)
-    kp_pos: float = 1.5  # 1/s
-    kp_vel: float = 3.0  # 1/s
-    ki_vel: float = 2.0  # 1/s^2
-    drag: float = 0.3  # 1/s
-    wind_mps: float = 0.0
-    gust_ratio: float = 0.3
-    gust_tau_s: float = 2.0
-    noise_m: float = 0.025
-    reach_tol_m: float = 0.15
-    decision_timeout_s: float = 8.0
-    hold_decisions: int = 2
-    pad_half_m: float = PAD_HALF_M
-    max_decisions: int | None = None  # None: the policy's episode step limit
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 class Observer(Protocol):

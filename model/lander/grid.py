@@ -18,7 +18,6 @@ import numpy as np
 
 XY_LIMIT_M = 6.0
 Z_LIMIT_M = 8.0
-RESOLUTIONS = (1.0, 0.5, 0.25)
 
 # actions: one cell along an axis; heading kept, no ascend (paper §II-B)
 ACTION_NAMES = ("forward", "backward", "left", "right", "descend")

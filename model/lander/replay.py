@@ -11,26 +11,21 @@ and says so in ``mode`` and ``reason``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from artuga.core.errors import DataError
-from artuga.model.lander.flight import FlightOptions, safe_behaviour
+from artuga.model.lander.flight import safe_behaviour
 from artuga.model.lander.grid import ACTION_DELTAS, ACTION_NAMES, R_BODY_CAMERA_NADIR, box_centre, pixel_to_state
 from artuga.model.lander.policy import Policy
+from artuga.model.lander_options import ReplayOptions
 
 DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
 ACTION_COLUMNS = (["frame", "timestamp", "altitude_m", "score", "mode", "reason", "dx_m", "dy_m", "dz_m",
                    "cell_x", "cell_y", "cell_z", "action"] + [f"q_{a}" for a in ACTION_NAMES]
                   + ["wp_x_m", "wp_y_m", "wp_z_m"])
 
-
-@dataclass(frozen=True)
-class ReplayOptions:
-    conf: float = 0.5  # a detection is confident at score >= conf (docs/metrics.md: tau)
-    hold_decisions: int = FlightOptions.hold_decisions
 
 
 def read_detections(path: str | Path) -> pd.DataFrame:
@@ -67,7 +62,7 @@ def read_detections(path: str | Path) -> pd.DataFrame:
     back = np.flatnonzero(np.diff(ts) < 0)
     if len(back):
         i = int(back[0]) + 1
-        raise DataError(f"row {i + 2}: timestamp {ts[i]:g} goes backwards (previous row {ts[i - 1]:g})", path)
+        raise DataError(f"row {i + 2}: timestamp {ts[i]:g} goes backwards (row {i + 1} has {ts[i - 1]:g})", path)
     alt = df["altitude_m"].to_numpy()
     neg = np.flatnonzero(alt < 0)
     if len(neg):

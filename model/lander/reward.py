@@ -23,52 +23,15 @@ Leaving the grid is a crash scored the same way at the point where it left.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any
 
 import numpy as np
+from artuga.model.lander_options import LEAVE_RULES, RewardOptions
 
-LEAVE_RULES = ("previous", "zero")
+__all__ = ["LEAVE_RULES", "RewardOptions", "horizontal_distance", "in_zone", "initial_shaping", "shaping",
+           "shaping_step", "touchdown_reward"]
+
 ZONE_TOL = 1e-6
 
-
-@dataclass(frozen=True)
-class RewardOptions:
-    """The open constants of Algorithm 1 (chosen by measurement, docs/lander.md#reward)."""
-
-    k_approach: tuple[float, float, float] = (1.0, 1.0, 0.1)
-    k_land: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    zone_m: float | None = None  # half-width of the square landing zone; None: half a cell (the pad's cell)
-    landed_reward: float = 400.0
-    crash_per_m: float = 200.0
-    leave_rule: str = "previous"
-
-    def __post_init__(self) -> None:
-        if self.leave_rule not in LEAVE_RULES:
-            raise ValueError(f"leave_rule must be one of {LEAVE_RULES} (got {self.leave_rule!r})")
-        for name in ("k_approach", "k_land"):
-            k = getattr(self, name)
-            if len(k) != 3 or min(k) < 0:
-                raise ValueError(f"{name} must be three non-negative weights (got {k!r})")
-        if self.zone_m is not None and self.zone_m < 0:
-            raise ValueError(f"zone_m must be >= 0 (got {self.zone_m})")
-
-    def zone(self, resolution: float) -> float:
-        """The zone half-width in metres for a grid of ``resolution``."""
-        return resolution / 2.0 if self.zone_m is None else float(self.zone_m)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["k_approach"], d["k_land"] = list(self.k_approach), list(self.k_land)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RewardOptions:
-        d = dict(d)
-        for key in ("k_approach", "k_land"):
-            if key in d:
-                d[key] = tuple(float(v) for v in d[key])
-        return cls(**d)
 
 
 def shaping(state: np.ndarray, k: tuple[float, float, float]) -> float:
