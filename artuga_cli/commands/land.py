@@ -150,6 +150,11 @@ def sim_cmd(
     noise: float = typer.Option(_FLIGHT["noise_m"], "--noise", min=0.0, help="Position sensor noise std (m), "
                                 "RTK-like by default."),
     seed: int = typer.Option(0, "--seed", help="Seed of starts, wind and noise."),
+    detector: Path | None = typer.Option(None, "--detector", help="ViTAL checkpoint: perception in the loop "
+                                         "(render, fuse, detect at every decision)."),
+    conf: float = typer.Option(_REPLAY["conf"], "--conf", help="With --detector: confident at score >= conf."),
+    start_z: str | None = typer.Option(None, "--start-z", metavar="A-B", help="Start altitudes in metres "
+                                       "(default: the whole grid, 3-8 with --detector, pad in view)."),
     out: Path | None = typer.Option(None, "--out", help="Folder for sim.json, trials.csv, trajectories.png."),
     overwrite: bool = typer.Option(True, "--overwrite/--no-overwrite", help="Replace an existing --out folder."),
     as_json: bool = typer.Option(False, "--json", help="Print success_rate, mean_deviation_m, p95_deviation_m, "
@@ -160,16 +165,48 @@ def sim_cmd(
     from artuga.model.lander.workflow import sim_to_files
     from artuga.model.lander_options import FlightOptions
 
+    z_range = parse_metres_range(start_z, "--start-z") if start_z is not None else None
     pol = load_policy(policy)
     opts = FlightOptions(wind_mps=wind, gust_ratio=gust_ratio, noise_m=noise)
-    summary = sim_to_files(pol, trials, opts, seed, out, progress=lambda it, total, desc: progress(it, total, desc),
-                           overwrite=overwrite, extra={"policy": str(policy)})
+    starts, observer, extra = None, None, {"policy": str(policy)}
+    if detector is not None:
+        import numpy as np
+        from artuga.model.lander.perception import PerceptionObserver, sample_view_starts
+
+        observer = PerceptionObserver(detector, conf=conf)
+        cam = observer.calib.visual
+        starts = sample_view_starts(trials, np.random.default_rng([seed, 2**31 - 1]), z_range or (3.0, 8.0),
+                                    cam.K, cam.width, cam.height)
+        extra.update(detector=str(detector), conf=conf)
+    elif z_range is not None:
+        import numpy as np
+        from artuga.model.lander.flight import sample_sim_starts
+
+        starts = sample_sim_starts(pol, trials, np.random.default_rng([seed, 2**31 - 1]), z_range)
+    try:
+        summary = sim_to_files(pol, trials, opts, seed, out, starts=starts, observer=observer,
+                               progress=lambda it, total, desc: progress(it, total, desc), overwrite=overwrite,
+                               extra=extra)
+    finally:
+        if observer is not None:
+            observer.close()
     dev = summary["mean_deviation_m"]
     info(f"{trials} flights: success {summary['success_rate']:.3f}, mean deviation "
          + (f"{dev:.3f} m" if dev is not None else "n/a") + f", mean {summary['mean_steps']:.1f} decisions"
          + (f"; wrote {out}" if out is not None else ""))
     if as_json:
         emit_json(summary)
+
+
+def parse_metres_range(text: str, option: str) -> tuple[float, float]:
+    """'A-B' (metres, 0 < A <= B) -> (A, B); UsageError (exit 2) otherwise."""
+    try:
+        a, b = (float(v) for v in text.split("-"))
+    except ValueError as exc:
+        raise UsageError(f"{option} must look like A-B in metres, e.g. 3-8 (got {text!r})") from exc
+    if not 0 < a <= b:
+        raise UsageError(f"{option} needs 0 < A <= B (got {text!r})")
+    return a, b
 
 
 def register(app: typer.Typer) -> None:

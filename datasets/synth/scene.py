@@ -280,12 +280,13 @@ def shadow_map(grid: GroundGrid, solids: list[Solid], sun_dir: np.ndarray, softn
     return 1.0 - shade
 
 
-def sample_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
+def sample_scene(rng: np.random.Generator, rig: Rig, intent: str, pose: Pose | None = None) -> Scene:
     """Everything random about one frame, drawn from ``rng`` in a fixed order (intent: positive,
-    out_of_view or covered; calibration views: datasets/synth/calibration.py)."""
+    out_of_view or covered; calibration views: datasets/synth/calibration.py). ``pose``: fly this
+    one instead of drawing it, as the lander's perception-in-the-loop simulator does."""
     lighting = sample_lighting(rng)
     surface = str(rng.choice(SURFACES, p=[0.35, 0.3, 0.15, 0.2]))
-    pose = sample_pose(rng, rig, intent)
+    pose = sample_pose(rng, rig, intent) if pose is None else pose
     grid = footprint_grid(pose, rig)
     maps = ground_maps(rng, surface, grid, lighting.sun, lighting.t_air)
     decoys = paint_decoys(rng, maps, lighting.sun, avoid_radius=marker.PAD_SIZE * 0.8)

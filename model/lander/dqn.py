@@ -144,8 +144,13 @@ def sample_starts(env_options: EnvOptions, n: int, seed: int) -> np.ndarray:
 
 
 def train(env_options: EnvOptions, opts: DQNOptions,
-          progress: Callable[[Iterator[int], int, str], Iterator[int]] | None = None) -> TrainResult:
-    """Train a Q-network; same options and seed, same weights (CPU)."""
+          progress: Callable[[Iterator[int], int, str], Iterator[int]] | None = None,
+          on_episode: Callable[[int, QNetwork], bool] | None = None) -> TrainResult:
+    """Train a Q-network; same options and seed, same weights (CPU).
+
+    ``on_episode(total_steps, q)``, called after every episode, may return True to stop
+    (benchmarks use it to trace success against environment steps).
+    """
     from artuga.model.lander import make_env
 
     torch.set_num_threads(opts.threads)
@@ -197,6 +202,8 @@ def train(env_options: EnvOptions, opts: DQNOptions,
                             tp.mul_(1.0 - opts.tau).add_(p, alpha=opts.tau)
         result.history.append(EpisodeLog(episode, steps, total_steps, eps, ret, ret + info["start_shaping"],
                                          success, last_loss))
+        if on_episode is not None and on_episode(total_steps, q):
+            break
         if (episode + 1) % opts.eval_every == 0 and total_steps >= opts.learning_starts:
             ev = run_greedy(q, env_options, eval_starts)
             record = {"episode": episode, "total_steps": total_steps, "success_rate": float(ev["success"].mean()),

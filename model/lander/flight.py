@@ -209,7 +209,12 @@ def simulate(policy: Policy, trials: int, opts: FlightOptions, seed: int = 0,
     it: Iterator[int] = iter(range(trials))
     if progress is not None:
         it = progress(it, trials, "flying")
-    return [fly(policy, starts[i], opts, np.random.default_rng([seed, i]), observer) for i in it]
+    trials_out = []
+    for i in it:
+        if hasattr(observer, "new_trial"):  # a perception observer draws each flight's world from (seed, i)
+            observer.new_trial(seed * 1_000_003 + i)
+        trials_out.append(fly(policy, starts[i], opts, np.random.default_rng([seed, i]), observer))
+    return trials_out
 
 
 def summarise(trials: list[Trial]) -> dict[str, Any]:

@@ -1,0 +1,153 @@
+"""Perception in the loop (docs/lander.md#perception): the state comes from ViTAL's box in frames
+rendered at the UAV's pose, instead of from an RTK-like position.
+
+At each decision: the simulator of ``artuga synth`` renders the visual, thermal and LiDAR
+sensors at the UAV's pose (level, heading kept: a gimballed camera looking down, image x
+along +x); fuse's registration turns the three files into the fused image; ViTAL finds the
+marker; the box centre goes through the visual camera model and the altimeter reading
+(:func:`artuga.model.lander.grid.pixel_to_state`, ray to the pad top) to the state. A
+frame whose score is below ``conf`` gives no state, and the simulator applies the safe
+behaviour (hold, then climb).
+
+THE SEAM. Issue 11 is building the one inference path (model/inference.py) and the geometry
+core; until they land, the three steps below call today's functions, each in one place:
+``render_frame_at`` (datasets/synth: sample_scene with a given pose, render_*),
+``fuse_files`` (fusion/fuse.fuse_frame) and ``ViTALDetector.detect`` (model/checkpoint +
+model/vital.decode, the same resize as model/data.FusedDataset). Repoint these three.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from artuga.model.lander.grid import R_BODY_CAMERA_NADIR, box_centre, pixel_to_state
+
+FRAME = "000000"
+
+
+@dataclass
+class Detection:
+    score: float
+    xyxy: np.ndarray  # (4,) visual-camera pixels, continuous coordinates
+
+
+class ViTALDetector:
+    """A ViTAL checkpoint on fused images (seam: repoint to model/inference.py)."""
+
+    def __init__(self, checkpoint: str | Path) -> None:
+        import torch
+        from artuga.model.checkpoint import model_from_checkpoint
+
+        self.torch = torch
+        self.net, ckpt = model_from_checkpoint(checkpoint)
+        self.input_size = int(self.net.config.input_size)
+        self.channels = list(ckpt.get("channels", ["visual", "thermal", "lidar"]))
+
+    def detect(self, fused: np.ndarray) -> tuple[float, np.ndarray]:
+        """(S, S, 3) uint8 fused image -> (score, xyxy in fused pixels)."""
+        from artuga.model.vital import decode
+
+        s, size = self.input_size, fused.shape[0]
+        img = fused if size == s else cv2.resize(fused, (s, s), interpolation=cv2.INTER_AREA if size > s
+                                                 else cv2.INTER_LINEAR)
+        x = self.torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float().div(255.0).unsqueeze(0)
+        with self.torch.no_grad():
+            obj, box = self.net(x)
+        score, xyxy = decode(obj, box, size, size)
+        return float(score[0]), xyxy[0].double().numpy()
+
+
+def render_frame_at(root: Path, position: np.ndarray, world_seed: int, rng: np.random.Generator, rig) -> None:
+    """Render the rig at ``position`` (x, y, altitude, m; pad frame) into capture layout files under ``root``.
+
+    The world (lighting, surface) is drawn from ``world_seed`` at every call, so it stays the same
+    over a flight; ground texture and clutter follow the camera's footprint. Sensor noise from ``rng``.
+    """
+    from artuga.datasets.capture import CaptureLayout
+    from artuga.datasets.synth.pcd import write_pcd
+    from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
+    from artuga.datasets.synth.scene import Pose, sample_scene
+
+    pose = Pose(float(position[0]), float(position[1]), float(position[2]), 0.0, 0.0, 0.0)
+    world = np.random.default_rng(world_seed)
+    scene = sample_scene(world, rig, "positive", pose=pose)
+    heater_dk = float(world.uniform(15.0, 45.0))
+    visual, _ = render_visual(scene, rig, rng)
+    thermal = render_thermal(scene, rig, rng, heater_dk)
+    xyz, intensity = render_lidar(scene, rig, rng)
+    layout = CaptureLayout(root)
+    for path in (layout.visual(FRAME), layout.thermal(FRAME), root / "lidar" / f"{FRAME}.pcd"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(layout.visual(FRAME)), visual)
+    cv2.imwrite(str(layout.thermal(FRAME)), thermal)
+    write_pcd(root / "lidar" / f"{FRAME}.pcd", xyz, intensity)
+
+
+def fuse_files(calib, root: Path, altitude: float, size: int) -> tuple[np.ndarray, object]:
+    """The fused (size, size, 3) image of the frame under ``root`` and the fit back to visual pixels."""
+    from artuga.fusion.fuse import FuseConfig, fuse_frame, make_fit
+
+    fused, _ = fuse_frame(calib, root, FRAME, altitude, FuseConfig(size=size))
+    return fused, make_fit(calib.visual.width, calib.visual.height, size, "letterbox")
+
+
+class PerceptionObserver:
+    """The simulator's observer through rendering, fusion and ViTAL (see the module docstring)."""
+
+    def __init__(self, checkpoint: str | Path, conf: float = 0.5, fuse_size: int = 160,
+                 altimeter_noise_m: float = 0.02, workdir: str | Path | None = None) -> None:
+        from artuga.datasets.synth.marker import PAD_HEIGHT
+        from artuga.datasets.synth.rig import default_rig
+
+        self.detector = ViTALDetector(checkpoint)
+        self.rig = default_rig()
+        self.calib = self.rig.calibration()
+        self.conf, self.size, self.alt_noise = conf, fuse_size, altimeter_noise_m
+        self.pad_height = PAD_HEIGHT
+        self._tmp = tempfile.TemporaryDirectory(prefix="artuga-land-perception-", dir=workdir)
+        self.root = Path(self._tmp.name)
+        self.world_seed = 0
+        self.frames: list[dict] = []  # per decision: position, score, box, state (for figures and tests)
+
+    def new_trial(self, world_seed: int) -> None:
+        self.world_seed = int(world_seed)
+
+    def __call__(self, position: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
+        if position[2] <= 0.3:  # below the cameras' near range: keep the last decision
+            return None
+        render_frame_at(self.root, position, self.world_seed, rng, self.rig)
+        altitude = float(position[2] + rng.normal(0.0, self.alt_noise))
+        fused, fit = fuse_files(self.calib, self.root, altitude, self.size)
+        score, box = self.detector.detect(fused)
+        xyxy = box.copy()
+        xyxy[[0, 2]] = np.clip((xyxy[[0, 2]] - fit.ox) / fit.sx, 0, self.calib.visual.width)
+        xyxy[[1, 3]] = np.clip((xyxy[[1, 3]] - fit.oy) / fit.sy, 0, self.calib.visual.height)
+        record = {"position": position.copy(), "score": score, "xyxy": xyxy, "state": None}
+        self.frames.append(record)
+        if score < self.conf:
+            return None
+        cam = self.calib.visual
+        state = pixel_to_state(box_centre(xyxy[None]), altitude - self.pad_height, cam.K, cam.dist,
+                               R_BODY_CAMERA_NADIR)[0]
+        state[2] = altitude
+        record["state"] = state
+        return state
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+
+def sample_view_starts(n: int, rng: np.random.Generator, z_range: tuple[float, float], K: np.ndarray,
+                       width: int, height: int, margin: float = 0.8, limit: float = 6.0) -> np.ndarray:
+    """(n, 3) starts with the pad inside the central ``margin`` of the visual image (level camera):
+    altitude uniform over ``z_range``, x and y uniform over what the camera sees there."""
+    z = rng.uniform(z_range[0], z_range[1], n)
+    hx = margin * (width / 2.0) / K[0, 0] * z
+    hy = margin * (height / 2.0) / K[1, 1] * z
+    x = np.clip(rng.uniform(-1, 1, n) * hx, -limit, limit)
+    y = np.clip(rng.uniform(-1, 1, n) * hy, -limit, limit)
+    return np.stack([x, y, z], -1)
