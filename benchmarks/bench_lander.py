@@ -1,14 +1,14 @@
 """The DQN lander (issue 12, docs/lander.md): the Must-show figures, ours vs Stable-Baselines3, the
 open choices, per-decision latency.
 
-    python benchmarks/bench_lander.py [--quick] [--seeds 5] [--sb3-seeds 3] [--budget 20000] [--no-ablations]
+    python benchmarks/bench_lander.py [--quick] [--seeds 5] [--sb3-seeds 3] [--budget 10000] [--no-ablations]
 
 1. Ours with the defaults of `artuga land train` (1 m grid) for --seeds training seeds: wall time,
    environment steps, greedy success on 1,000 grid starts, and the continuous simulator over
    1,000 random starts without wind and with 4 m/s mean wind + gusts. Every evaluation start
    comes from TEST_SEED, a seed no development run used. Also 0.5 m and 0.25 m (one seed).
 2. Ours vs SB3's DQN on the same environment and step budget (--budget; stopping rule off):
-   greedy success on 200 held-out starts every 250 steps, environment steps to reach 99 %,
+   greedy success on 100 held-out starts every 500 steps, environment steps to reach 99 %,
    success at the end, wall time. SB3 with its defaults and with a tuned setting (our recipe).
 3. The open choices of Algorithm 1 and the DQN (each against the defaults, 4 seeds).
 4. Per-decision latency at batch 1 (Policy.act: snap + forward + argmax) and torch threads 1 vs 2.
@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import machine_info, write_result  # noqa: E402
 
 TEST_SEED = 20261215  # evaluation starts: used by no development run
-CURVE_EVERY = 250  # environment steps between points of the success curve
-CURVE_STARTS = 200
+CURVE_EVERY = 500  # environment steps between points of the success curve
+CURVE_STARTS = 100
 
 
 def our_run(env, opts):
@@ -97,6 +97,13 @@ def curve_to_99(points: list[tuple[int, float]]) -> int | None:
     return None
 
 
+def held_after_99(points: list[tuple[int, float]]) -> float | None:
+    """Fraction of the curve points after the first >= 99 % that are still >= 99 % (training stability)."""
+    first = curve_to_99(points)
+    later = [rate for steps, rate in points if first is not None and steps > first]
+    return float(np.mean([r >= 0.99 for r in later])) if later else None
+
+
 def ours_curve(seed: int, budget: int) -> dict:
     from artuga.model.lander.dqn import DQNOptions, run_greedy, sample_starts, train
     from artuga.model.lander_options import EnvOptions
@@ -116,8 +123,8 @@ def ours_curve(seed: int, budget: int) -> dict:
     t0 = time.perf_counter()
     train(env, DQNOptions(seed=seed, stop_min_net_return=math.inf), on_episode=hook)
     wall = time.perf_counter() - t0 - eval_time[0]
-    return {"seed": seed, "steps_to_99": curve_to_99(points), "final_success": points[-1][1] if points else None,
-            "train_seconds": round(wall, 2), "curve": points}
+    return {"seed": seed, "steps_to_99": curve_to_99(points), "held_after_99": held_after_99(points),
+            "final_success": points[-1][1] if points else None, "train_seconds": round(wall, 2), "curve": points}
 
 
 def sb3_curve(seed: int, budget: int, tuned: bool) -> dict:
@@ -176,8 +183,8 @@ def sb3_curve(seed: int, budget: int, tuned: bool) -> dict:
     t0 = time.perf_counter()
     model.learn(total_timesteps=budget, callback=Trace())
     wall = time.perf_counter() - t0 - eval_time[0]
-    return {"seed": seed, "steps_to_99": curve_to_99(points), "final_success": points[-1][1] if points else None,
-            "train_seconds": round(wall, 2), "curve": points}
+    return {"seed": seed, "steps_to_99": curve_to_99(points), "held_after_99": held_after_99(points),
+            "final_success": points[-1][1] if points else None, "train_seconds": round(wall, 2), "curve": points}
 
 
 def comparison(seeds: int, budget: int) -> dict:
@@ -191,6 +198,7 @@ def comparison(seeds: int, budget: int) -> dict:
                          r is not None for r in reached) else None,
                      "steps_to_99_worst": None if None in reached else max(reached),
                      "final_success_mean": float(np.mean([r["final_success"] for r in runs])),
+                     "held_after_99": [r["held_after_99"] for r in runs],
                      "train_seconds_mean": float(np.mean([r["train_seconds"] for r in runs]))}
         print(name, {k: v for k, v in out[name].items() if k != "runs"}, flush=True)
     return {"budget_steps": budget, "curve_every": CURVE_EVERY, "curve_starts": CURVE_STARTS, **out}
@@ -269,26 +277,39 @@ def latency_and_threads() -> dict:
     from artuga.model.lander_options import EnvOptions
 
     out = {}
-    for threads in (1, 2):
-        result, wall = our_run(EnvOptions(), DQNOptions(seed=0, threads=threads, stop_min_net_return=math.inf,
-                                                        episodes=300))
-        out[f"train_300_episodes_threads_{threads}_s"] = round(wall, 2)
-        out[f"train_300_episodes_threads_{threads}_steps"] = result.total_steps
-        if threads == 1:  # why the stopping rule looks at greedy episodes and net returns
-            h = result.history
-            ret = np.array([e.ret for e in h])
-            net = np.array([e.net_return for e in h])
-            ok = np.array([e.success for e in h])
-            late = np.arange(len(h)) >= 180  # epsilon at its floor of 0.1
-            windows = [not ok[i:i + 100].all() for i in range(180, len(h) - 99)]
-            out["stopping_evidence"] = {
-                "training_success_rate_eps_0.1": float(ok[late].mean()),
-                "windows_of_100_with_a_failure": float(np.mean(windows)) if windows else None,
-                "raw_return_best_failure": float(ret[~ok].max()) if (~ok).any() else None,
-                "raw_return_worst_success": float(ret[ok].min()) if ok.any() else None,
-                "net_return_best_failure": float(net[~ok].max()) if (~ok).any() else None,
-                "net_return_worst_success": float(net[ok].min()) if ok.any() else None,
-            }
+    from artuga.model.lander.dqn import QNetwork
+
+    for threads in (1, 2):  # DQN gradient steps (batch 32, Adam) on 1 and 2 torch threads
+        torch.set_num_threads(threads)
+        q = QNetwork()
+        opt = torch.optim.Adam(q.parameters(), lr=1e-3)
+        x, target = torch.randn(32, 3), torch.randn(32)
+        times = []
+        for i in range(600):
+            t = time.perf_counter()
+            loss = torch.nn.functional.smooth_l1_loss(q(x).max(1).values, target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if i >= 100:
+                times.append(time.perf_counter() - t)
+        out[f"update_ms_threads_{threads}_median"] = float(np.median(times) * 1000)
+    # why the stopping rule looks at greedy episodes and net returns: 300 training episodes, no stop
+    result, wall = our_run(EnvOptions(), DQNOptions(seed=0, stop_min_net_return=math.inf, episodes=300))
+    h = result.history
+    ret = np.array([e.ret for e in h])
+    net = np.array([e.net_return for e in h])
+    ok = np.array([e.success for e in h])
+    late = np.arange(len(h)) >= 180  # epsilon at its floor of 0.1
+    windows = [not ok[i:i + 100].all() for i in range(180, len(h) - 99)]
+    out["stopping_evidence"] = {
+        "training_success_rate_eps_0.1": float(ok[late].mean()),
+        "windows_of_100_with_a_failure": float(np.mean(windows)) if windows else None,
+        "raw_return_best_failure": float(ret[~ok].max()) if (~ok).any() else None,
+        "raw_return_worst_success": float(ret[ok].min()) if ok.any() else None,
+        "net_return_best_failure": float(net[~ok].max()) if (~ok).any() else None,
+        "net_return_worst_success": float(net[ok].min()) if ok.any() else None,
+    }
     torch.set_num_threads(1)
     policy = Policy(result.q, EnvOptions())
     rng = np.random.default_rng(0)
@@ -310,7 +331,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--sb3-seeds", type=int, default=3)
-    ap.add_argument("--budget", type=int, default=20_000)
+    ap.add_argument("--budget", type=int, default=10_000)
     ap.add_argument("--trials", type=int, default=1000)
     ap.add_argument("--no-ablations", action="store_true")
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 SB3 seed, 3000 steps, 100 trials, 1 m only, "
