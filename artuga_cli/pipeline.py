@@ -13,8 +13,7 @@ records its settings (its command line, with the output folder as ``{OUT}`` and 
 
 Running a stage removes the markers of every stage that reads its outputs (``Stage.needs``,
 followed transitively), so changed settings redo that stage and those after it, also when
-they are not selected now (``--only``): a later run redoes them. Stages whose command this
-version of artuga does not have are reported as not available.
+they are not selected now (``--only``): a later run redoes them.
 """
 
 from __future__ import annotations
@@ -54,7 +53,9 @@ class PipelineConfig:
     patience: int = 30
     ablation: bool = True
     weather: bool = True
-    lander_episodes: int = 600
+    lander_episodes: int = 600  # at most; the stopping rule usually ends training much earlier
+    lander_trials: int = 1000  # flights of each lander simulation (no wind; 4 m/s wind)
+    lander_perception_trials: int = 20  # flights through rendering + fusion + the pipeline's ViTAL (0: off)
     extra: dict[str, list[str]] = field(default_factory=dict)  # stage -> extra CLI arguments
 
     @classmethod
@@ -123,7 +124,6 @@ class Stage:
     outputs: tuple[str, ...] = ()  # paths under OUT it writes; removed before it is redone from scratch
     needs: tuple[str, ...] = ()  # stages whose outputs it reads
     enabled: Callable[[PipelineConfig], bool] = lambda cfg: True
-    needs_option: str | None = None  # an option the command must have (feature detection)
     resume: Callable[[Path], list[str] | None] | None = None  # extra argv that continues it, None: cannot
 
 
@@ -172,38 +172,33 @@ def _stages() -> list[Stage]:
                                               str(o / "run"), "--seed", str(c.seed)],
               outputs=("run",), needs=("augment",), resume=_resume_train),
         Stage("eval", "eval", test_eval("eval"),
-              outputs=("eval",), needs=("train", "fuse_test"), needs_option="model"),
+              outputs=("eval",), needs=("train", "fuse_test")),
         Stage("ablation", "eval", test_eval("eval_ablation", "--ablation"),
-              outputs=("eval_ablation",), needs=("train", "fuse_test"), enabled=lambda c: c.ablation,
-              needs_option="ablation"),
+              outputs=("eval_ablation",), needs=("train", "fuse_test"), enabled=lambda c: c.ablation),
         Stage("weather", "eval", test_eval("eval_weather", "--weather"),
-              outputs=("eval_weather",), needs=("train", "fuse_test"), enabled=lambda c: c.weather,
-              needs_option="weather"),
+              outputs=("eval_weather",), needs=("train", "fuse_test"), enabled=lambda c: c.weather),
         Stage("export", "export", lambda c, o: ["export", "--model", best(o), "--onnx", str(o / "vital.onnx")],
               outputs=("vital.onnx",), needs=("train",)),
         Stage("lander", "land", lambda c, o: ["land", "train", "--out", str(o / "lander.pt"), "--episodes",
                                               str(c.lander_episodes), "--seed", str(c.seed)],
-              outputs=("lander.pt",)),
-        Stage("land_sim", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"), "--out",
-                                                str(o / "land_sim.json")],
-              outputs=("land_sim.json",), needs=("lander",)),
+              outputs=("lander.pt", "lander_episodes.csv", "lander_return.png")),
+        Stage("land_sim", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"), "--trials",
+                                                str(c.lander_trials), "--seed", str(c.seed), "--out",
+                                                str(o / "land_sim")],
+              outputs=("land_sim",), needs=("lander",)),
+        Stage("land_sim_wind", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"), "--trials",
+                                                     str(c.lander_trials), "--wind", "4", "--seed", str(c.seed),
+                                                     "--out", str(o / "land_sim_wind")],
+              outputs=("land_sim_wind",), needs=("lander",)),
+        Stage("land_perception", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"), "--detector",
+                                                       best(o), "--trials", str(c.lander_perception_trials),
+                                                       "--seed", str(c.seed), "--out", str(o / "land_perception")],
+              outputs=("land_perception",), needs=("lander", "train"),
+              enabled=lambda c: c.lander_perception_trials > 0),
     ]
 
 
 STAGE_NAMES = [s.name for s in _stages()]
-
-
-def _available(stage: Stage) -> bool:
-    import typer
-    from artuga.app import app
-
-    group = typer.main.get_command(app)
-    cmd = getattr(group, "commands", {}).get(stage.command)
-    if cmd is None:
-        return False
-    if stage.needs_option is None:
-        return True
-    return any(p.name == stage.needs_option for p in cmd.params)
 
 
 def _settings(stage: Stage, cfg: PipelineConfig) -> list[str]:
@@ -277,8 +272,6 @@ def run_pipeline(cfg: PipelineConfig, out: Path, only: list[str] | None = None, 
             entry["status"] = "not selected"
         elif not stage.enabled(cfg):
             entry["status"] = "disabled"
-        elif not _available(stage):
-            entry["status"] = "not available in this version"
         elif done is not None and done.get("settings") == settings and not force:
             entry.update({k: done[k] for k in ("argv", "seconds", "exit_code") if k in done})
             entry["status"] = "done (kept)"

@@ -22,7 +22,28 @@ SECTIONS = [
     ("Evaluation (held-out capture)", ["eval/*.png"], ["eval/*.md"]),
     ("Modality failure (Table II)", ["eval_ablation/*.png"], ["eval_ablation/*.md"]),
     ("Weather (Table III)", ["eval_weather/*.png"], ["eval_weather/*.md"]),
+    ("Lander training (episode return)", ["lander_return.png"], []),
+    ("Lander in simulation, no wind", ["land_sim/trajectories.png"], []),
+    ("Lander in simulation, 4 m/s wind", ["land_sim_wind/trajectories.png"], []),
+    ("Lander with perception in the loop (the pipeline's ViTAL)", ["land_perception/trajectories.png"], []),
 ]
+LANDER_RUNS = [("no wind", "land_sim"), ("4 m/s wind", "land_sim_wind"), ("perception", "land_perception")]
+LANDER_KEYS = ["trials", "success_rate", "mean_deviation_m", "p95_deviation_m", "max_deviation_m", "mean_steps",
+               "mean_flight_time_s"]
+
+
+def _lander_table(out: Path) -> str:
+    """One row per lander simulation folder (its sim.json, docs/formats.md#json)."""
+    rows = []
+    for label, folder in LANDER_RUNS:
+        p = out / folder / "sim.json"
+        if p.exists():
+            d = json.loads(p.read_text(encoding="utf-8"))
+            rows.append([label] + [f"{d[k]:.3f}" if isinstance(d.get(k), float) else str(d.get(k, ""))
+                                   for k in LANDER_KEYS])
+    if not rows:
+        return ""
+    return "<h2>Lander</h2>" + _md_table("\n".join("|" + "|".join(r) + "|" for r in [["run", *LANDER_KEYS], *rows]))
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}
@@ -115,10 +136,7 @@ def write_report(out: str | Path) -> Path:
             parts.append(f"<h3>{html.escape(t.name)}</h3>")
             parts.append(_csv_table(t) if t.suffix == ".csv" else _md_table(t.read_text(encoding="utf-8")))
         parts.extend(_img(p) for p in imgs)
-    for name in ("land_sim.json",):
-        p = out / name
-        if p.exists():
-            parts.append(f"<h2>Lander</h2><pre>{html.escape(p.read_text(encoding='utf-8'))}</pre>")
+    parts.append(_lander_table(out))
     parts.append("</body></html>")
     target = out / "report.html"
     write_text_atomic(target, "\n".join(parts))

@@ -21,7 +21,7 @@ import yaml
 from procs import interrupt, partials
 
 CONFIG = {"frames": 8, "test_frames": 4, "epochs": 3, "copies": 1, "workers": 2, "ablation": False,
-          "weather": False, "extra": {"synth": ["--resolution", "240x180"], "synth_test": ["--resolution",
+          "weather": False, "lander_episodes": 20, "lander_trials": 3, "lander_perception_trials": 0, "extra": {"synth": ["--resolution", "240x180"], "synth_test": ["--resolution",
                                                                                           "240x180"]}}
 FOLDERS = ("capture", "capture_test", "dataset", "dataset_test", "dataset_aug", "figures", "eval")
 TIMED = {"report.json", "fuse_report.json"}  # they record how long things took
@@ -69,9 +69,11 @@ def finished(tmp_path_factory, tiny_config) -> tuple[Path, dict]:
 def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config, finished):
     ref, status = finished
     by_stage = {s["stage"]: s["status"] for s in status["stages"]}
-    for stage in ("synth", "synth_test", "fuse", "fuse_test", "split", "augment", "train", "eval", "export"):
+    for stage in ("synth", "synth_test", "fuse", "fuse_test", "split", "augment", "train", "eval", "export",
+                  "lander", "land_sim", "land_sim_wind"):
         assert by_stage[stage] == "done", (stage, by_stage)
-    assert by_stage["ablation"] == "disabled"
+    assert by_stage["ablation"] == "disabled" and by_stage["land_perception"] == "disabled"
+    assert json.loads((ref / "land_sim_wind" / "sim.json").read_text())["trials"] == 3
     assert (ref / "capture" / "ground_truth.csv").exists()
     assert (ref / "dataset_aug" / "labels.csv").exists()
     assert (ref / "run" / "best.pt").exists()
@@ -79,6 +81,7 @@ def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config, finished)
     assert json.loads((ref / "eval" / "metrics.json").read_text())["n_images"] == 4
     page = (ref / "report.html").read_text()
     assert "artuga pipeline report" in page and "data:image" in page and "metrics.md" in page
+    assert "Lander in simulation, 4 m/s wind" in page and "mean_deviation_m" in page
 
     out = tmp_path / "run"
     shutil.copytree(ref, out)
