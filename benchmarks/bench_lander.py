@@ -12,6 +12,8 @@ open choices, per-decision latency.
    success at the end, wall time. SB3 with its defaults and with a tuned setting (our recipe).
 3. The open choices of Algorithm 1 and the DQN (each against the defaults, 4 seeds).
 4. Per-decision latency at batch 1 (Policy.act: snap + forward + argmax) and torch threads 1 vs 2.
+5. Perception in the loop: --perception-trials flights from 3-8 m through rendering, fusion and a
+   tiny ViTAL (--detector, or one trained by the pipeline's default recipe into benchmarks/out).
 Writes benchmarks/results/lander.json.
 """
 
@@ -29,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import machine_info, write_result  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 TEST_SEED = 20261215  # evaluation starts: used by no development run
 CURVE_EVERY = 500  # environment steps between points of the success curve
 CURVE_STARTS = 100
@@ -327,6 +330,64 @@ def latency_and_threads() -> dict:
     return out
 
 
+def prepare_detector(work: Path) -> Path:
+    """A tiny ViTAL by the pipeline's default recipe (PipelineConfig: 300 frames, seed 0, 3 copies,
+    tiny preset, 15 epochs), trained once into ``work``."""
+    import subprocess
+
+    from artuga.pipeline import PipelineConfig
+
+    c = PipelineConfig()
+    best = work / "run" / "best.pt"
+    if best.exists():
+        return best
+
+    def artuga(*args):
+        print("+ artuga", *args, flush=True)
+        subprocess.run([sys.executable, "-m", "artuga", *map(str, args), "--quiet"], check=True)
+
+    artuga("synth", "--out", work / "capture", "--frames", c.frames, "--seed", c.seed, "--workers", c.workers,
+           "--overwrite")
+    artuga("fuse", "--capture", work / "capture", "--out", work / "dataset", "--size", c.size, "--workers",
+           c.workers)
+    artuga("split", "--data", work / "dataset", "--seed", c.seed)
+    artuga("augment", "--data", work / "dataset", "--out", work / "dataset_aug", "--copies", c.copies, "--seed",
+           c.seed, "--workers", c.workers, "--overwrite")
+    artuga("train", "--data", work / "dataset_aug", "--preset", c.preset, "--epochs", c.epochs, "--patience",
+           c.patience, "--out", work / "run", "--seed", c.seed)
+    return best
+
+
+def perception(checkpoint: Path, trials: int, policy_seed: int = 0) -> dict:
+    """Perception in the loop: `land sim --detector` from 3-8 m with the pad in view, no wind."""
+    from artuga.model.lander.dqn import DQNOptions
+    from artuga.model.lander.flight import FlightOptions, simulate, summarise
+    from artuga.model.lander.perception import PerceptionObserver, sample_view_starts
+    from artuga.model.lander.policy import Policy
+    from artuga.model.lander_options import EnvOptions
+
+    result, _ = our_run(EnvOptions(), DQNOptions(seed=policy_seed))
+    policy = Policy(result.q, EnvOptions())
+    observer = PerceptionObserver(checkpoint)
+    cam = observer.calib.visual
+    starts = sample_view_starts(trials, np.random.default_rng(TEST_SEED), (3.0, 8.0), cam.K, cam.width,
+                                cam.height)
+    t0 = time.perf_counter()
+    try:
+        flown = simulate(policy, trials, FlightOptions(), seed=TEST_SEED, starts=starts, observer=observer)
+    finally:
+        observer.close()
+    wall = time.perf_counter() - t0
+    out = summarise(flown)
+    scores = np.array([f["score"] for f in observer.frames])
+    out.update({"checkpoint": str(checkpoint), "policy_seed": policy_seed, "seconds": round(wall, 1),
+                "decisions_rendered": len(scores), "seconds_per_decision": round(wall / max(1, len(scores)), 3),
+                "confident_fraction": float((scores >= 0.5).mean()) if len(scores) else None,
+                "safe_decisions": int(sum(sum(1 for e in t.log if "safe" in e) for t in flown))})
+    print({k: v for k, v in out.items()}, flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5)
@@ -337,10 +398,14 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 SB3 seed, 3000 steps, 100 trials, 1 m only, "
                     "no ablations")
     ap.add_argument("--out", default="lander", help="results name (benchmarks/results/NAME.json)")
-    ap.add_argument("--parts", default="must,latency,sb3,ablations", help="comma list of parts to run")
+    ap.add_argument("--parts", default="must,latency,sb3,ablations,perception", help="comma list of parts to run")
+    ap.add_argument("--detector", type=Path, default=None, help="ViTAL checkpoint for the perception part (default: "
+                    "train one by the pipeline's recipe into benchmarks/out/lander_vital)")
+    ap.add_argument("--perception-trials", type=int, default=100)
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.sb3_seeds, args.budget, args.trials, args.no_ablations = 2, 1, 3000, 100, True
+        args.perception_trials = min(args.perception_trials, 3)
     t0 = time.time()
     parts = set(args.parts.split(","))
     result: dict = {"machine": machine_info(), "test_seed": TEST_SEED}
@@ -350,6 +415,9 @@ def main() -> None:
         result["latency"] = latency_and_threads()
     if "sb3" in parts:
         result["vs_sb3"] = comparison(args.sb3_seeds, args.budget)
+    if "perception" in parts:
+        ckpt = args.detector or prepare_detector(ROOT / "benchmarks" / "out" / "lander_vital")
+        result["perception"] = perception(Path(ckpt), args.perception_trials)
     if "ablations" in parts and not args.no_ablations:
         result["ablations"] = ablations(4, min(args.trials, 300))
     result["machine"]["load_avg_1m_end"] = round(__import__("os").getloadavg()[0], 2)
