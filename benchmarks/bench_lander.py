@@ -10,7 +10,7 @@ open choices, per-decision latency.
 2. Ours vs SB3's DQN on the same environment and step budget (--budget; stopping rule off):
    greedy success on 100 held-out starts every 500 steps, environment steps to reach 99 %,
    success at the end, wall time. SB3 with its defaults and with a tuned setting (our recipe).
-3. The open choices of Algorithm 1 and the DQN (each against the defaults, 4 seeds).
+3. The open choices of Algorithm 1 and the DQN (each against the defaults, --ablation-seeds 4).
 4. Per-decision latency at batch 1 (Policy.act: snap + forward + argmax) and torch threads 1 vs 2.
 5. Perception in the loop: --perception-trials flights from 3-8 m through rendering, fusion and a
    tiny ViTAL (--detector, or one trained by the pipeline's default recipe into benchmarks/out).
@@ -402,6 +402,7 @@ def main() -> None:
     ap.add_argument("--detector", type=Path, default=None, help="ViTAL checkpoint for the perception part (default: "
                     "train one by the pipeline's recipe into benchmarks/out/lander_vital)")
     ap.add_argument("--perception-trials", type=int, default=100)
+    ap.add_argument("--ablation-seeds", type=int, default=4)
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.sb3_seeds, args.budget, args.trials, args.no_ablations = 2, 1, 3000, 100, True
@@ -419,7 +420,7 @@ def main() -> None:
         ckpt = args.detector or prepare_detector(ROOT / "benchmarks" / "out" / "lander_vital")
         result["perception"] = perception(Path(ckpt), args.perception_trials)
     if "ablations" in parts and not args.no_ablations:
-        result["ablations"] = ablations(4, min(args.trials, 300))
+        result["ablations"] = ablations(args.ablation_seeds, min(args.trials, 300))
     result["machine"]["load_avg_1m_end"] = round(__import__("os").getloadavg()[0], 2)
     result["seconds"] = round(time.time() - t0, 1)
     print("wrote", write_result(args.out, result))
