@@ -14,7 +14,6 @@ if TYPE_CHECKING:
 
 LEAVE_RULES = ("previous", "zero")
 RESOLUTIONS = (1.0, 0.5, 0.25)  # grid resolutions of the paper (m)
-PAD_HALF_M = 0.6  # the ArTuga pad is 1.2 m square (datasets/synth/marker.py PAD_SIZE)
 
 
 @dataclass(frozen=True)
@@ -142,7 +141,7 @@ class FlightOptions:
     reach_tol_m: float = 0.15
     decision_timeout_s: float = 8.0
     hold_decisions: int = 2  # decisions to hover before climbing (ReplayOptions too)
-    pad_half_m: float = PAD_HALF_M
+    pad_half_m: float | None = None  # success = touch-down within this of the centre; None: the pad's half-size
     max_decisions: int | None = None  # None: the policy's episode step limit
 
     def to_dict(self) -> dict[str, Any]:

@@ -25,9 +25,9 @@ def untrained_vital(tmp_path_factory):
 def test_marker_box_at_a_flown_pose_gives_the_uav_state(tmp_path):
     """Render at a pose, take the simulator's own ground-truth box of the pad top, convert: the UAV's position."""
     from artuga.datasets.synth.generate import marker_box
-    from artuga.datasets.synth.marker import PAD_HEIGHT
     from artuga.datasets.synth.rig import default_rig
     from artuga.datasets.synth.scene import Pose
+    from artuga.geometry.marker import PAD_HEIGHT
     from artuga.model.lander.perception import render_frame_at
 
     rig = default_rig()

@@ -95,7 +95,7 @@ def land(
     from artuga.model.lander.workflow import replay_to_files
 
     if calibration is not None:
-        from artuga.fusion.calibration import load_calibration
+        from artuga.geometry.calibration import load_calibration
 
         cam = load_calibration(calibration).visual
         K, dist = np.asarray(cam.K, float), np.asarray(cam.dist, float)

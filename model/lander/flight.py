@@ -28,9 +28,12 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from artuga.geometry.marker import PAD_SIZE
 from artuga.model.lander.grid import ACTION_DELTAS, DESCEND
 from artuga.model.lander.policy import Policy
-from artuga.model.lander_options import PAD_HALF_M, FlightOptions
+from artuga.model.lander_options import FlightOptions
+
+PAD_HALF_M = PAD_SIZE / 2.0  # success: touch-down on the ArTuga pad (the geometry core's marker definition)
 
 __all__ = ["PAD_HALF_M", "FlightOptions", "Observer", "Trial", "fly", "rtk_observer", "safe_behaviour", "simulate",
            "summarise"]
@@ -172,7 +175,8 @@ def fly(policy: Policy, start: np.ndarray, opts: FlightOptions, rng: np.random.G
             trial.path.append(p.copy())
             trial.touchdown = p.copy()
             trial.deviation_m = float(math.hypot(p[0], p[1]))
-            trial.success = bool(abs(p[0]) <= opts.pad_half_m and abs(p[1]) <= opts.pad_half_m)
+            half = PAD_HALF_M if opts.pad_half_m is None else opts.pad_half_m
+            trial.success = bool(abs(p[0]) <= half and abs(p[1]) <= half)
             trial.outcome = "landed"
             break
         if final:

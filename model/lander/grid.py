@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from artuga.geometry.camera import project_points, undistort_points
 
 XY_LIMIT_M = 6.0
 Z_LIMIT_M = 8.0
@@ -116,13 +117,7 @@ def pixel_to_state(uv: np.ndarray, altitude_m: np.ndarray, K: np.ndarray, dist: 
     """
     uv = np.atleast_2d(np.asarray(uv, dtype=np.float64))
     alt = np.broadcast_to(np.asarray(altitude_m, dtype=np.float64), (len(uv),))
-    pts = uv - 0.5  # continuous coordinates -> OpenCV's pixel-centre convention
-    if dist is not None and np.any(np.asarray(dist) != 0):
-        import cv2
-
-        n = cv2.undistortPoints(pts.reshape(-1, 1, 2), np.asarray(K, float), np.asarray(dist, float)).reshape(-1, 2)
-    else:
-        n = np.stack([(pts[:, 0] - K[0, 2]) / K[0, 0], (pts[:, 1] - K[1, 2]) / K[1, 1]], -1)
+    n = undistort_points(uv - 0.5, K, dist)  # continuous coordinates -> OpenCV's pixel-centre convention
     rays = np.concatenate([n, np.ones((len(n), 1))], 1) @ np.asarray(R_body_camera, float).T
     down = -rays[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -132,10 +127,9 @@ def pixel_to_state(uv: np.ndarray, altitude_m: np.ndarray, K: np.ndarray, dist: 
 
 
 def state_to_pixel(state_m: np.ndarray, K: np.ndarray, R_body_camera: np.ndarray = R_BODY_CAMERA_NADIR) -> np.ndarray:
-    """The inverse of :func:`pixel_to_state` without distortion: (N, 3) states -> (N, 2) pixels (continuous)."""
+    """The inverse of :func:`pixel_to_state` without distortion: (N, 3) states -> (N, 2) pixels (continuous),
+    through the geometry core's projector."""
     s = np.atleast_2d(np.asarray(state_m, dtype=np.float64))
     pad_from_uav = np.stack([-s[:, 0], -s[:, 1], -s[:, 2]], -1)
     cam = pad_from_uav @ np.asarray(R_body_camera, float)  # body -> camera: R^T p
-    u = K[0, 0] * cam[:, 0] / cam[:, 2] + K[0, 2] + 0.5
-    v = K[1, 1] * cam[:, 1] / cam[:, 2] + K[1, 2] + 0.5
-    return np.stack([u, v], -1)
+    return project_points(cam, K) + 0.5

@@ -9,11 +9,10 @@ marker; the box centre goes through the visual camera model and the altimeter re
 frame whose score is below ``conf`` gives no state, and the simulator applies the safe
 behaviour (hold, then climb).
 
-THE SEAM. Issue 11 is building the one inference path (model/inference.py) and the geometry
-core; until they land, the three steps below call today's functions, each in one place:
-``render_frame_at`` (datasets/synth: sample_scene with a given pose, render_*),
-``fuse_files`` (fusion/fuse.fuse_frame) and ``ViTALDetector.detect`` (model/checkpoint +
-model/vital.decode, the same resize as model/data.FusedDataset). Repoint these three.
+The three steps are three calls, each in one place: ``render_frame_at`` (the simulator of
+datasets/synth: sample_scene at a given pose, render_visual/thermal/lidar), ``fuse_files``
+(fusion/frame.fuse_frame, the registration of `artuga fuse`) and ``ViTALDetector`` (the one
+inference path, model/inference.Detector, at batch 1).
 """
 
 from __future__ import annotations
@@ -36,29 +35,18 @@ class Detection:
 
 
 class ViTALDetector:
-    """A ViTAL checkpoint on fused images (seam: repoint to model/inference.py)."""
+    """A ViTAL checkpoint through the one inference path (model/inference.py), one frame at a time."""
 
     def __init__(self, checkpoint: str | Path) -> None:
-        import torch
-        from artuga.model.checkpoint import model_from_checkpoint
+        from artuga.model.inference import Detector
 
-        self.torch = torch
-        self.net, ckpt = model_from_checkpoint(checkpoint)
-        self.input_size = int(self.net.config.input_size)
-        self.channels = list(ckpt.get("channels", ["visual", "thermal", "lidar"]))
+        self.detector = Detector.load(checkpoint, device="cpu", batch=1)
 
     def detect(self, fused: np.ndarray) -> tuple[float, np.ndarray]:
-        """(S, S, 3) uint8 fused image -> (score, xyxy in fused pixels)."""
-        from artuga.model.vital import decode
+        """(S, S, 3) uint8 fused image (channels visual, thermal, lidar) -> (score, xyxy in its pixels)."""
+        from artuga.datasets.fused import CHANNELS
 
-        s, size = self.input_size, fused.shape[0]
-        img = fused if size == s else cv2.resize(fused, (s, s), interpolation=cv2.INTER_AREA if size > s
-                                                 else cv2.INTER_LINEAR)
-        x = self.torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float().div(255.0).unsqueeze(0)
-        with self.torch.no_grad():
-            obj, box = self.net(x)
-        score, xyxy = decode(obj, box, size, size)
-        return float(score[0]), xyxy[0].double().numpy()
+        return self.detector.detect_one(fused, channels=list(CHANNELS))
 
 
 def render_frame_at(root: Path, position: np.ndarray, world_seed: int, rng: np.random.Generator, rig) -> None:
@@ -68,7 +56,7 @@ def render_frame_at(root: Path, position: np.ndarray, world_seed: int, rng: np.r
     over a flight; ground texture and clutter follow the camera's footprint. Sensor noise from ``rng``.
     """
     from artuga.datasets.capture import CaptureLayout
-    from artuga.datasets.synth.pcd import write_pcd
+    from artuga.datasets.pcd import write_pcd
     from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
     from artuga.datasets.synth.scene import Pose, sample_scene
 
@@ -89,7 +77,9 @@ def render_frame_at(root: Path, position: np.ndarray, world_seed: int, rng: np.r
 
 def fuse_files(calib, root: Path, altitude: float, size: int) -> tuple[np.ndarray, object]:
     """The fused (size, size, 3) image of the frame under ``root`` and the fit back to visual pixels."""
-    from artuga.fusion.fuse import FuseConfig, fuse_frame, make_fit
+    from artuga.fusion.fit import make_fit
+    from artuga.fusion.frame import fuse_frame
+    from artuga.fusion.options import FuseConfig
 
     fused, _ = fuse_frame(calib, root, FRAME, altitude, FuseConfig(size=size))
     return fused, make_fit(calib.visual.width, calib.visual.height, size, "letterbox")
@@ -100,8 +90,8 @@ class PerceptionObserver:
 
     def __init__(self, checkpoint: str | Path, conf: float = 0.5, fuse_size: int = 160,
                  altimeter_noise_m: float = 0.02, workdir: str | Path | None = None) -> None:
-        from artuga.datasets.synth.marker import PAD_HEIGHT
         from artuga.datasets.synth.rig import default_rig
+        from artuga.geometry.marker import PAD_HEIGHT
 
         self.detector = ViTALDetector(checkpoint)
         self.rig = default_rig()

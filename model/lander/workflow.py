@@ -87,7 +87,10 @@ def sim_to_files(policy: Policy, trials: int, opts: FlightOptions, seed: int, ou
             trials_frame(flown).to_csv(tmp / "trials.csv", index=False, float_format="%.6f")
             paths = [np.array(t.path) for t in flown[:TRAJECTORY_FIGURE_TRIALS] if len(t.path) > 1]
             if paths:
-                trajectories(paths, tmp / "trajectories.png", opts.pad_half_m, policy.grid.xy_limit,
+                from artuga.model.lander.flight import PAD_HALF_M
+
+                half = PAD_HALF_M if opts.pad_half_m is None else opts.pad_half_m
+                trajectories(paths, tmp / "trajectories.png", half, policy.grid.xy_limit,
                              policy.grid.z_limit,
                              title=f"{len(paths)} landings, wind {opts.wind_mps:g} m/s, noise {opts.noise_m:g} m")
             (tmp / "sim.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
