@@ -21,7 +21,8 @@ import yaml
 from procs import interrupt, partials
 
 CONFIG = {"frames": 8, "test_frames": 4, "epochs": 3, "copies": 1, "workers": 2, "ablation": False,
-          "weather": False, "lander_episodes": 20, "lander_trials": 3, "lander_perception_trials": 0, "extra": {"synth": ["--resolution", "240x180"], "synth_test": ["--resolution",
+          "weather": False, "lander_episodes": 20, "lander_trials": 3, "lander_perception_trials": 0,
+          "extra": {"synth": ["--resolution", "240x180"], "synth_test": ["--resolution",
                                                                                           "240x180"]}}
 FOLDERS = ("capture", "capture_test", "dataset", "dataset_test", "dataset_aug", "figures", "eval")
 TIMED = {"report.json", "fuse_report.json"}  # they record how long things took
