@@ -25,17 +25,8 @@ from artuga.augment.fog import LIDAR_ENCODINGS
 from artuga.core.errors import DataError, UsageError
 from artuga.core.io import atomic_dir
 from artuga.core.workers import available_cores, worker_pool
-from artuga.datasets.fused import (
-    BOX_COLUMNS,
-    LABELS,
-    DatasetInfo,
-    read_dataset_info,
-    read_image,
-    read_labels,
-    resolve_image,
-    write_dataset_info,
-    write_labels,
-)
+from artuga.datasets.fused import DatasetInfo, read_dataset_info, read_image, write_dataset_info
+from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, resolve_image, write_labels
 
 # The paper grows 914 images to 6,890 (about 7.54x); ``copies=None`` matches that ratio.
 PAPER_GROWTH = 6890 / 914

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from artuga.augment.fog import smooth_noise
 from artuga.core.io import atomic_dir
-from artuga.datasets.fused import CHANNELS, DatasetInfo, write_dataset_info, write_labels
+from artuga.datasets.fused import CHANNELS, DatasetInfo, write_dataset_info
+from artuga.datasets.labels import write_labels
 
 
 def demo_image(rng: np.random.Generator, size: int = 160, positive: bool = True

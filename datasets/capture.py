@@ -28,7 +28,7 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
 from artuga.datasets.clouds import CLOUD_SUFFIXES
-from artuga.datasets.fused import BOX_COLUMNS
+from artuga.datasets.labels import BOX_COLUMNS
 
 CALIBRATION = "calibration.yaml"
 FRAMES = "frames.csv"
@@ -99,34 +99,66 @@ def _read_csv(path: Path):
         raise DataError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path) from exc
 
 
+@dataclass(frozen=True)
+class FramesTable:
+    """A capture's frames.csv, checked: ``frame`` (n,) stems in file order, ``timestamp`` and
+    ``altitude_m`` (n,) float64 (NaN where a cell is empty or the column absent)."""
+
+    frame: list[str]
+    timestamp: np.ndarray
+    altitude_m: np.ndarray
+
+    def altitudes(self) -> dict[str, float]:
+        """frame -> altitude_m, for the frames whose altitude is known."""
+        return {f: float(a) for f, a in zip(self.frame, self.altitude_m, strict=True) if np.isfinite(a)}
+
+
+def read_frames(path: str | Path) -> FramesTable:
+    """Read and check frames.csv (the one reader; numpy only).
+
+    Raises DataError naming the file (and the CSV line) for a missing ``frame`` column, an
+    empty, repeated or path-like frame, or a timestamp/altitude_m cell that is not a number.
+    """
+    from artuga.datasets.csvfast import read_table, to_float
+
+    path = Path(path)
+    header, t = read_table(path)
+    if "frame" not in header:
+        raise DataError("missing column frame", path)
+    frames = t["frame"]
+    seen: set[str] = set()
+    for i, name in enumerate(frames):
+        if name.strip() == "":
+            raise DataError(f"row {i + 2}: frame is empty", path)
+        if name in seen:
+            raise DataError(f"row {i + 2}: frame {name!r} is listed twice", path)
+        if "/" in name or "\\" in name or name in (".", ".."):
+            raise DataError(f"row {i + 2}: frame {name!r} is not a file stem", path)
+        seen.add(name)
+    cols = {}
+    for col in ("timestamp", "altitude_m"):
+        if col not in header:
+            cols[col] = np.full(len(frames), np.nan)
+            continue
+        values, bad = to_float(t[col])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DataError(f"row {i + 2}: {col} is not a number ({t[col][i]!r})", path)
+        cols[col] = values
+    return FramesTable(list(frames), cols["timestamp"], cols["altitude_m"])
+
+
 def list_frames(root: str | Path) -> tuple[list[str], dict[str, float]]:
     """Frame stems (frames.csv order, else visual/*.png sorted) and their altitude_m where known.
 
-    Raises DataError naming frames.csv (and the CSV line) for a missing ``frame`` column, an
-    empty, repeated or path-like frame, or naming the folder when it is not a capture.
+    Raises DataError naming frames.csv (and the CSV line) on a bad table (:func:`read_frames`),
+    or naming the folder when it is not a capture.
     """
-    import pandas as pd
-
     root = Path(root)
     layout = CaptureLayout(root)
     if layout.frames.is_file():
-        df = _read_csv(layout.frames)
-        if "frame" not in df.columns:
-            raise DataError("missing column frame", layout.frames)
-        if df["frame"].isna().any():
-            i = int(np.flatnonzero(df["frame"].isna().to_numpy())[0])
-            raise DataError(f"row {i + 2}: frame is empty", layout.frames)
-        if df["frame"].duplicated().any():
-            i = int(np.flatnonzero(df["frame"].duplicated().to_numpy())[0])
-            raise DataError(f"row {i + 2}: frame {df['frame'].iloc[i]!r} is listed twice", layout.frames)
-        for i, name in enumerate(df["frame"]):
-            if "/" in name or "\\" in name or name in (".", ".."):
-                raise DataError(f"row {i + 2}: frame {name!r} is not a file stem", layout.frames)
-        alt: dict[str, float] = {}
-        if "altitude_m" in df.columns:
-            values = pd.to_numeric(df["altitude_m"], errors="coerce")
-            alt = {f: float(a) for f, a in zip(df["frame"], values, strict=True) if np.isfinite(a)}
-        return list(df["frame"]), alt
+        table = read_frames(layout.frames)
+        return table.frame, table.altitudes()
     visual = root / "visual"
     if not visual.is_dir():
         raise DataError("neither frames.csv nor visual/ found (not a capture folder, docs/formats.md#capture)", root)

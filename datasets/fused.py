@@ -22,19 +22,6 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.core.io import write_text_atomic
 
-# labels.csv names, re-exported for the modules that read them from here; their home is
-# artuga.datasets.labels.
-from artuga.datasets.labels import (  # noqa: F401
-    BOX_COLUMNS,
-    LABEL_COLUMNS,
-    LABELS,
-    OPTIONAL_COLUMNS,
-    SPLITS,
-    read_labels,
-    resolve_image,
-    write_labels,
-)
-
 DATASET_YAML = "dataset.yaml"
 #: The modalities, in the default channel order of a fused image.
 CHANNELS: tuple[str, ...] = ("visual", "thermal", "lidar")

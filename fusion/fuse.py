@@ -153,7 +153,7 @@ def label_rows(results: list[FrameResult], truth: dict[str, tuple[np.ndarray, in
     Without ground truth every row is unlabelled (objectness and box cells empty, NaN here);
     a frame missing from it, or whose box the fit cuts away, is negative (objectness 0).
     """
-    from artuga.datasets.fused import BOX_COLUMNS
+    from artuga.datasets.labels import BOX_COLUMNS
 
     empty = dict.fromkeys(BOX_COLUMNS, np.nan)
     rows: list[dict[str, Any]] = []
@@ -209,7 +209,8 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
     import pandas as pd
     from artuga.core.io import write_text_atomic
     from artuga.datasets.capture import CaptureLayout, list_frames, read_ground_truth
-    from artuga.datasets.fused import CHANNELS, LABEL_COLUMNS, DatasetInfo, write_dataset_info, write_labels
+    from artuga.datasets.fused import CHANNELS, DatasetInfo, write_dataset_info
+    from artuga.datasets.labels import LABEL_COLUMNS, write_labels
     from artuga.geometry.calibration import load_calibration
 
     t0 = time.perf_counter()

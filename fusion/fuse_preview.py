@@ -17,7 +17,8 @@ from artuga.core.errors import DataError
 def write_preview(dataset: str | Path, out: str | Path, rows: int = 4, scale: int = 2) -> None:
     import cv2
     from artuga.core.io import atomic_path
-    from artuga.datasets.fused import CHANNELS, read_labels
+    from artuga.datasets.fused import CHANNELS
+    from artuga.datasets.labels import read_labels
 
     root = Path(dataset)
     labels = read_labels(root / "labels.csv", root)

@@ -71,20 +71,10 @@ def parse_bands(text: str | None, altitudes: Any) -> list[float]:
 
 
 def frame_altitudes(frames_csv: Path) -> dict[str, float]:
-    """frame -> altitude_m of a capture's frames.csv (docs/formats.md#capture)."""
-    # The capture reader (artuga.datasets.capture) is being made the one owner of frames.csv;
-    # repoint this at it when it offers the frame listing.
-    from artuga.datasets.csvfast import read_table, to_float
+    """frame -> altitude_m of a capture's frames.csv (docs/formats.md#capture), frames without one left out."""
+    from artuga.datasets.capture import read_frames
 
-    header, t = read_table(frames_csv)
-    for col in ("frame", "altitude_m"):
-        if col not in header:
-            raise DataError(f"missing column {col!r} (need frame,timestamp,altitude_m)", frames_csv)
-    alt, bad = to_float(t["altitude_m"])
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise DataError(f"row {i + 2}: altitude_m is not a number ({t['altitude_m'][i]!r})", frames_csv)
-    return dict(zip(t["frame"], alt.tolist(), strict=True))
+    return read_frames(frames_csv).altitudes()
 
 
 def altitude_rows(labels: LabelArrays, predictions: PredictionArrays, frames_csv: Path, bands: str | None,

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from artuga.model.options import BenchOptions
 from artuga.model.vit_baseline import ViTB16
 from artuga.model.vital import ViTAL, ViTALConfig, count_parameters, preset_config
 from torch import nn
@@ -106,9 +107,11 @@ def missing_onnx_runtime() -> str | None:
     return None
 
 
-def run_bench(preset: str = "paper", runs: int = 20, batch_runs: int = 3, onnx: bool = True,
-              config: ViTALConfig | None = None, include_baseline: bool = True, warmup: int = 3,
-              baseline_onnx: bool | None = None, threads: int | None = None) -> dict[str, Any]:
+def run_bench(preset: str = BenchOptions.preset, runs: int = BenchOptions.runs,
+              batch_runs: int = BenchOptions.batch_runs, onnx: bool = BenchOptions.onnx,
+              config: ViTALConfig | None = None, include_baseline: bool = BenchOptions.include_baseline,
+              warmup: int = BenchOptions.warmup, baseline_onnx: bool | None = None,
+              threads: int | None = BenchOptions.threads) -> dict[str, Any]:
     """The ``artuga bench --json`` object: {"vital": {...}, "vit_b16": {...}, "machine": {...}, ...}."""
     if threads:
         torch.set_num_threads(threads)

@@ -20,9 +20,10 @@ from artuga.core.errors import OutputError
 from artuga.core.io import atomic_path
 from artuga.datasets.fused import CHANNELS
 from artuga.model.checkpoint import model_from_checkpoint
+from artuga.model.options import ExportOptions
 from artuga.model.vital import ViTALInference
 
-OPSET = 17
+OPSET = ExportOptions.opset
 
 
 def export_onnx(model_path: str | Path, onnx_path: str | Path, opset: int = OPSET) -> dict[str, Any]:

@@ -83,3 +83,23 @@ class ModelEvalOptions:
     threads: int | None = None
     altitude: Path | None = None
     bands: str | None = None
+
+
+@dataclass
+class ExportOptions:
+    """`artuga export` (artuga.model.export.export_onnx)."""
+
+    opset: int = 17                  # TorchScript exporter; the graph is checked with onnx.checker
+
+
+@dataclass
+class BenchOptions:
+    """`artuga bench` (artuga.model.bench.run_bench)."""
+
+    preset: str = "paper"
+    runs: int = 20                   # timed batch-1 runs, median reported
+    batch_runs: int = 3              # timed batch-16 runs
+    onnx: bool = True                # also time ONNX Runtime (skipped, and said, when it cannot be imported)
+    include_baseline: bool = True    # also time ViT-B/16
+    warmup: int = 3
+    threads: int | None = None

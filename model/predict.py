@@ -69,7 +69,7 @@ def predict_capture(opts: PredictOptions, size: int | None = None, fit: str | No
     import tempfile
     from dataclasses import replace
 
-    from artuga.datasets.capture import CaptureLayout
+    from artuga.datasets.capture import CaptureLayout, read_frames
     from artuga.fusion.fuse import FuseConfig, fuse_capture, make_fit
     from artuga.geometry.calibration import load_calibration
 
@@ -91,14 +91,14 @@ def predict_capture(opts: PredictOptions, size: int | None = None, fit: str | No
     xyxy = preds[BOX_COLUMNS].to_numpy(dtype=np.float64).copy()
     xyxy[:, [0, 2]] = np.clip((xyxy[:, [0, 2]] - m.ox) / m.sx, 0, w)
     xyxy[:, [1, 3]] = np.clip((xyxy[:, [1, 3]] - m.oy) / m.sy, 0, h)
-    frames = pd.read_csv(layout.frames, dtype={"frame": str})
     det_df = pd.DataFrame({"frame": [Path(p).stem for p in preds["image"]], "score": preds["score"],
                            **{c: xyxy[:, j] for j, c in enumerate(BOX_COLUMNS)}})
-    cols = [c for c in ("frame", "timestamp", "altitude_m") if c in frames.columns]
-    det_df = det_df.merge(frames[cols], on="frame", how="left")
-    for c in ("timestamp", "altitude_m"):
-        if c not in det_df.columns:
-            det_df[c] = np.nan
+    if layout.frames.is_file():
+        table = read_frames(layout.frames)
+        frames = pd.DataFrame({"frame": table.frame, "timestamp": table.timestamp, "altitude_m": table.altitude_m})
+        det_df = det_df.merge(frames, on="frame", how="left")
+    else:
+        det_df["timestamp"] = det_df["altitude_m"] = np.nan
     det_df = det_df[DETECTION_COLUMNS]
     with atomic_path(out) as tmp_csv:
         det_df.to_csv(tmp_csv, index=False, float_format="%.6f")

@@ -17,8 +17,6 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMAND_LAYER = ("artuga.app", "artuga.commands", "artuga.pipeline", "artuga.report", "artuga.options",
                  "artuga.__main__")
 MAX_LINES = 400
-# Until the reorganisation of issue 11 has landed; the lead removes this marker when it has.
-PENDING = pytest.mark.xfail(reason="issue 11 reorganisation in progress", strict=False)
 
 
 def package_dirs() -> dict[str, Path]:
@@ -122,7 +120,6 @@ def test_graph_sees_the_package():
     assert "artuga.core.errors" in g["artuga.app"]
 
 
-@PENDING
 def test_no_import_cycles():
     found = cycles(graph())
     assert not found, f"import cycles: {found}"
@@ -140,7 +137,6 @@ def test_core_imports_no_other_folder():
     assert not bad, bad
 
 
-@PENDING
 def test_metrics_is_pure_numpy():
     heavy = ("torch", "cv2", "open3d")
     bad = []
@@ -154,14 +150,12 @@ def test_metrics_is_pure_numpy():
     assert not bad, bad
 
 
-@PENDING
 def test_no_module_over_400_lines():
     big = {str(p.relative_to(ROOT)): n for p in modules().values()
            if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert not big, f"modules over {MAX_LINES} lines: {big}"
 
 
-@PENDING
 @pytest.mark.parametrize("folder", sorted({str(p.relative_to(ROOT)) for p in package_dirs().values()}))
 def test_each_folder_says_what_it_owns(folder):
     init = ROOT / folder / "__init__.py"

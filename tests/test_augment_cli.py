@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import yaml
 from artuga.augment.demo import make_demo_dataset
-from artuga.datasets.fused import read_labels
+from artuga.datasets.labels import read_labels
 
 BOX = ["xmin", "ymin", "xmax", "ymax"]
 

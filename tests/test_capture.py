@@ -11,6 +11,7 @@ from artuga.datasets.capture import (
     FRAMES_COLUMNS,
     CaptureLayout,
     list_frames,
+    read_frames,
     read_ground_truth,
     table_text,
     write_table,
@@ -27,6 +28,9 @@ def test_listing_follows_frames_csv_else_visual_pngs(tmp_path: Path) -> None:
     assert list_frames(tmp_path) == (["c", "a"], {"c": 2.5})  # frames.csv order; empty altitude unknown
     assert layout.frames.read_text() == "frame,timestamp,altitude_m\nc,0.0,2.5\na,0.1,\n"
     assert table_text(["frame"], [["000001"]]) == "frame\n000001\n"
+    table = read_frames(layout.frames)  # the one frames.csv reader behind the listing, eval --altitude, predict
+    assert table.frame == ["c", "a"] and table.timestamp.tolist() == [0.0, 0.1]
+    assert table.altitude_m[0] == 2.5 and np.isnan(table.altitude_m[1])
 
 
 @pytest.mark.parametrize("body, message", [
@@ -34,6 +38,8 @@ def test_listing_follows_frames_csv_else_visual_pngs(tmp_path: Path) -> None:
     ("frame,timestamp\na,0\na,1\n", "row 3: frame 'a' is listed twice"),
     ("frame,timestamp\n../x,0\n", "row 2: frame '../x' is not a file stem"),
     ("frame,timestamp\n,0\n", "row 2: frame is empty"),
+    ("frame,timestamp,altitude_m\na,0,high\n", "row 2: altitude_m is not a number"),
+    ("frame,timestamp\na,noon\n", "row 2: timestamp is not a number"),
 ])
 def test_bad_frames_csv_names_the_file_and_row(tmp_path: Path, body: str, message: str) -> None:
     (tmp_path / "frames.csv").write_text(body)

@@ -180,7 +180,7 @@ def test_channels_labels_and_dataset_yaml(cli, capture: Path, tmp_path: Path) ->
     np.testing.assert_allclose(row[["xmin", "ymin", "xmax", "ymax"]].to_numpy(float),
                                [84.5 * 0.8, 65.5 * 0.8 + 20, 114.5 * 0.8, 83.5 * 0.8 + 20], atol=1e-4)
     assert labels.iloc[1]["objectness"] == 0 and np.isnan(labels.iloc[1]["xmin"])
-    from artuga.datasets.fused import read_labels
+    from artuga.datasets.labels import read_labels
 
     assert len(read_labels(out / "labels.csv", out)) == 3
 

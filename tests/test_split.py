@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from artuga.datasets.fused import read_labels
+from artuga.datasets.labels import read_labels
 
 
 def make_dataset(root, n=100, n_neg=20, copies=0):

@@ -107,7 +107,8 @@ def _write_preview(data: Path, path: Path, config, encoding: str, seed: int) -> 
 
     import numpy as np
     from artuga.augment.preview import write_preview
-    from artuga.datasets.fused import BOX_COLUMNS, LABELS, read_dataset_info, read_image, read_labels, resolve_image
+    from artuga.datasets.fused import read_dataset_info, read_image
+    from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, resolve_image
 
     info_ = read_dataset_info(data)
     df = read_labels(data / LABELS, data)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 from artuga.core.console import emit_json, info, warn
 from artuga.core.errors import UsageError
+from artuga.model.options import BenchOptions
 
 EXAMPLES = """
 Examples:
@@ -18,13 +19,15 @@ Examples:
 
 
 def bench(
-    preset: str = typer.Option("paper", "--preset", help="ViTAL preset: paper or tiny."),
-    runs: int = typer.Option(20, "--runs", min=1, help="Timed batch-1 runs (median reported)."),
-    batch_runs: int = typer.Option(3, "--batch-runs", min=1, help="Timed batch-16 runs."),
-    onnx: bool = typer.Option(True, "--onnx/--no-onnx", help="Also time ONNX Runtime."),
-    baseline: bool = typer.Option(True, "--baseline/--no-baseline", help="Also time ViT-B/16."),
-    warmup: int = typer.Option(3, "--warmup", min=0, help="Untimed runs before timing."),
-    threads: int | None = typer.Option(None, "--threads", min=1, help="CPU threads (torch and ONNX Runtime)."),
+    preset: str = typer.Option(BenchOptions.preset, "--preset", help="ViTAL preset: paper or tiny."),
+    runs: int = typer.Option(BenchOptions.runs, "--runs", min=1, help="Timed batch-1 runs (median reported)."),
+    batch_runs: int = typer.Option(BenchOptions.batch_runs, "--batch-runs", min=1, help="Timed batch-16 runs."),
+    onnx: bool = typer.Option(BenchOptions.onnx, "--onnx/--no-onnx", help="Also time ONNX Runtime."),
+    baseline: bool = typer.Option(BenchOptions.include_baseline, "--baseline/--no-baseline",
+                                  help="Also time ViT-B/16."),
+    warmup: int = typer.Option(BenchOptions.warmup, "--warmup", min=0, help="Untimed runs before timing."),
+    threads: int | None = typer.Option(BenchOptions.threads, "--threads", min=1,
+                                       help="CPU threads (torch and ONNX Runtime)."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as one JSON object on stdout."),
 ) -> None:
     """Benchmark on this machine's CPU: ViTAL vs ViT-B/16, PyTorch eager and ONNX Runtime."""

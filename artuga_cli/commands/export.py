@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 from artuga.core.console import emit_json, info
+from artuga.model.options import ExportOptions
 
 EXAMPLES = """
 Examples:
@@ -24,7 +25,7 @@ HELP = (
 def export(
     model: Path = typer.Option(..., "--model", help="Checkpoint written by `artuga train`."),
     onnx: Path = typer.Option(..., "--onnx", help="ONNX file to write."),
-    opset: int = typer.Option(17, "--opset", min=14, help="ONNX opset."),
+    opset: int = typer.Option(ExportOptions.opset, "--opset", min=14, help="ONNX opset."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Export a ViTAL checkpoint to ONNX (see HELP)."""
