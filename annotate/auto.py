@@ -96,31 +96,18 @@ def _work(job: tuple[int, str]) -> dict[str, Any]:
     return frame_row(data, _WORKER["calib"], _WORKER["min_confidence"], _WORKER["views"])
 
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
 def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: AutoOptions,
           listed: bool, views: Path) -> Iterator[dict[str, Any]]:
     """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each (no
     oversubscription, and a multi-threaded BLAS would sum in another order: a LiDAR return on a threshold
     could fall either side). open3d's plane RANSAC in the LiDAR detector is not bit-reproducible from
     run to run, so a LiDAR pose can still move by a fraction of a millimetre; the labels do not."""
-    import os
-
     from artuga.core.workers import worker_pool
 
     init = (str(root), calib, options.min_confidence, listed, str(views))
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS})  # read by the spawned children when they import numpy
-    try:  # the workers die with this process (kill -9 included) and are killed when this fails
-        with worker_pool(options.workers, _init_worker, init, "spawn") as pool:
-            yield from pool.map(_work, jobs, chunksize=2)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    # the workers die with this process (kill -9 included) and are killed when this fails
+    with worker_pool(options.workers, _init_worker, init, "spawn", single_threaded=True) as pool:
+        yield from pool.map(_work, jobs, chunksize=2)
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:

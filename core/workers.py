@@ -28,6 +28,8 @@ if TYPE_CHECKING:  # the pool machinery loads only when a pool is made (`artuga 
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 PARENT_ENV = "ARTUGA_DIE_WITH_PARENT"  # set to a pid: the artuga process started there dies with it
+#: BLAS/OpenMP thread counts that numpy/OpenCV read when a (spawned) worker imports them.
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class Terminated(BaseException):
@@ -94,24 +96,37 @@ def stop_pool(pool: ProcessPoolExecutor) -> None:
 
 @contextlib.contextmanager
 def worker_pool(workers: int, initializer: Callable[..., Any] | None = None, initargs: tuple[Any, ...] = (),
-                start_method: str | None = None) -> Iterator[ProcessPoolExecutor]:
+                start_method: str | None = None, single_threaded: bool = False) -> Iterator[ProcessPoolExecutor]:
     """A process pool whose workers die with this process; killed (not drained) on an exception.
 
     ``start_method``: 'spawn', 'fork' or None (the platform default). Submit work from the
     thread that entered the ``with`` (the death signal follows the thread that started a worker).
+    ``single_threaded``: workers run one BLAS/OpenMP thread each (:data:`THREAD_VARS` are set to
+    1 while the pool lives, since workers start on demand): the workers already use every core,
+    and nested thread pools would oversubscribe them.
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    ctx = multiprocessing.get_context(start_method)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_start,
-                               initargs=(os.getpid(), initializer, initargs))
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    if single_threaded:
+        os.environ.update({k: "1" for k in THREAD_VARS})
     try:
-        yield pool
-    except BaseException:
-        stop_pool(pool)
-        raise
-    pool.shutdown(wait=True)
+        ctx = multiprocessing.get_context(start_method)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_start,
+                                   initargs=(os.getpid(), initializer, initargs))
+        try:
+            yield pool
+        except BaseException:
+            stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:

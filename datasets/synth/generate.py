@@ -101,7 +101,6 @@ def _write_frame(root: Path, result: dict[str, Any]) -> None:
         path.write_bytes(result[key])
 
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 # Worker state for process pools (set by the initializer).
 _WORKER: dict[str, Any] = {}
@@ -125,19 +124,10 @@ def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: 
         for t in tasks:
             yield _work(t)
         return
-    # One BLAS/OpenMP thread per worker: the workers already use every core, and nested thread
-    # pools oversubscribe them (spawned children read these variables when they import numpy).
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS})
-    try:
-        with worker_pool(workers, _init_worker, (config.seed, config.visual_size, str(root)), "spawn") as pool:
-            yield from pool.map(_work, tasks, chunksize=4)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    # one BLAS/OpenMP thread per worker: the workers already use every core
+    with worker_pool(workers, _init_worker, (config.seed, config.visual_size, str(root)), "spawn",
+                     single_threaded=True) as pool:
+        yield from pool.map(_work, tasks, chunksize=4)
 
 
 def generate_capture(out: str | Path, config: SynthConfig, workers: int = 1, overwrite: bool = False,
