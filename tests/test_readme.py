@@ -25,8 +25,9 @@ Miniature sizes: each command line is changed as MINIATURE says, nothing else:
 - ``artuga bench`` times the tiny preset once, without the ViT-B/16 baseline
   (``--preset tiny --runs 1 --batch-runs 1 --warmup 0 --no-baseline``).
 
-Files the README assumes the reader brings (INPUTS: a COCO ground truth and results) are written,
-small and valid, into the folder first.
+Files the README assumes the reader brings are written, small and valid, into the folder first:
+a COCO ground truth and results (INPUTS), a reviewer's edits.csv (EDITS) and a recorded ROS 1 bag
+(``flight.bag``, written by rosbags' own writer from a small synth capture).
 """
 
 from __future__ import annotations
@@ -177,12 +178,28 @@ def test_miniature_rules():
                                                   ("artuga split", None)]
 
 
+#: A reviewer's decisions, as the review page downloads them (the ingested capture's first frame).
+EDITS = "frame,decision,xmin,ymin,xmax,ymax\n000000,accept,,,,\n"
+
+
+def write_flight_bag(root: Path, tmp_path_factory) -> None:
+    """flight.bag: the recording a reader brings, here a ROS 1 bag written with rosbags' own writer
+    from a small synth capture (topics /rig/visual/image_raw, /rig/thermal/image_raw,
+    /rig/lidar/points, CameraInfo and /tf_static; tests/ingest_bags.py)."""
+    from ingest_bags import BagSpec, synth_capture, write_capture_bag
+
+    capture = synth_capture(tmp_path_factory, frames=4, size=(320, 240), seed=21)
+    write_capture_bag(capture, root / "flight.bag", BagSpec(storage="ros1"))
+
+
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("readme")
     shutil.copytree(ROOT / "configs", root / "configs")
     for name, content in INPUTS.items():
         (root / name).write_text(json.dumps(content))
+    (root / "edits.csv").write_text(EDITS)
+    write_flight_bag(root, tmp_path_factory)
     return root
 
 

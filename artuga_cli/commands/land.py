@@ -12,6 +12,7 @@ import click
 import typer
 from artuga.core.console import emit_json, info, progress
 from artuga.core.errors import UsageError
+from artuga.options import seed_option
 
 TRAIN_EXAMPLES = """
 Examples:
@@ -118,7 +119,7 @@ def train_cmd(
     out: Path = typer.Option(Path("lander.pt"), "--out", help="Policy file to write."),
     episodes: int = typer.Option(_DQN["episodes"], "--episodes", min=1, help="At most this many episodes."),
     resolution: float = typer.Option(_ENV["resolution"], "--resolution", help="Grid resolution: 1, 0.5 or 0.25 m."),
-    seed: int = typer.Option(_DQN["seed"], "--seed", help="Seed of initialisation, exploration and starts."),
+    seed: int = seed_option(_DQN["seed"], help="Seed of initialisation, exploration and starts."),
     threads: int = typer.Option(_DQN["threads"], "--threads", min=1, help="torch CPU threads (1 is fastest "
                                 "for this small network, measured)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
@@ -149,7 +150,7 @@ def sim_cmd(
     gust_ratio: float = typer.Option(_FLIGHT["gust_ratio"], "--gust-ratio", min=0.0, help="Gust std / mean wind."),
     noise: float = typer.Option(_FLIGHT["noise_m"], "--noise", min=0.0, help="Position sensor noise std (m), "
                                 "RTK-like by default."),
-    seed: int = typer.Option(0, "--seed", help="Seed of starts, wind and noise."),
+    seed: int = seed_option(0, help="Seed of starts, wind and noise."),
     detector: Path | None = typer.Option(None, "--detector", help="ViTAL checkpoint: perception in the loop "
                                          "(render, fuse, detect at every decision)."),
     conf: float = typer.Option(_REPLAY["conf"], "--conf", help="With --detector: confident at score >= conf."),
