@@ -100,8 +100,8 @@ def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: 
           listed: bool, views: Path) -> Iterator[dict[str, Any]]:
     """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each (no
     oversubscription, and a multi-threaded BLAS would sum in another order: a LiDAR return on a threshold
-    could fall either side). open3d's plane RANSAC in the LiDAR detector is not bit-reproducible from
-    run to run, so a LiDAR pose can still move by a fraction of a millimetre; the labels do not."""
+    could fall either side). The LiDAR detector's plane RANSAC is seeded with the frame's key, so the
+    files are the same bytes with any number of workers and in every run."""
     from artuga.core.workers import worker_pool
 
     init = (str(root), calib, options.min_confidence, listed, str(views))

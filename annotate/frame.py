@@ -3,7 +3,8 @@
 - visual: the marker's ArUco ids (:func:`visual_pose`: the calibration detector
   ``artuga.fusion.marker_visual.detect_visual``, else ``detect_aruco(at_border=True)``), a pose by PnP;
 - LiDAR: the retro-reflective pattern and the pad plane (``lidar_search``), started from the
-  visual pose when there is one and from every pad-sized patch of high returns;
+  visual pose when there is one and from every pad-sized patch of high returns (the plane
+  RANSAC seeded with the frame's key, ``artuga.fusion.frame.frame_seed``, as fuse seeds its own);
 - thermal: the five heaters in their asymmetric layout (``artuga.fusion.marker_thermal.detect_thermal``),
   searched around each pose the other two sensors found, else over the whole image (``thermal_search``).
 
@@ -26,6 +27,7 @@ from artuga.annotate import lidar_search
 from artuga.annotate.evidence import Finding
 from artuga.core.errors import DataError
 from artuga.datasets.capture import CaptureLayout
+from artuga.fusion.frame import frame_seed
 from artuga.fusion.marker_pose import CameraFit, solve_camera_pose
 from artuga.fusion.marker_thermal import detect_thermal
 from artuga.fusion.marker_visual import detect_aruco, detect_visual
@@ -142,7 +144,7 @@ def _visual(data: FrameData, calib: Calibration, out: Search) -> None:
 def _lidar(data: FrameData, calib: Calibration, out: Search) -> None:
     T_lv = invert(calib.T_visual_lidar)
     guesses = tuple(T_lv @ f.T_visual_pad for f in out.findings)
-    found = lidar_search.search(data.xyz, data.intensity, guesses)
+    found = lidar_search.search(data.xyz, data.intensity, frame_seed(data.frame), guesses)
     good = [f for f in found if f.score >= lidar_search.MIN_SCORE]
     if not good:
         best = f" (best pattern agreement {found[0].score:.2f}, needs {lidar_search.MIN_SCORE:.2f})" if found else ""

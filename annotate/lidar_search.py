@@ -158,20 +158,24 @@ def _near(xyz: np.ndarray, intensity: np.ndarray, T_guess: np.ndarray) -> tuple[
     return xyz[idx], intensity[idx]
 
 
-def fit_from_guess(xyz: np.ndarray, intensity: np.ndarray, T_guess: np.ndarray) -> LidarFinding | None:
-    """Refine a guessed pad pose on the cloud (``fit_lidar``) and score it; None when the fit fails."""
+def fit_from_guess(xyz: np.ndarray, intensity: np.ndarray, T_guess: np.ndarray, seed: int) -> LidarFinding | None:
+    """Refine a guessed pad pose on the cloud (``fit_lidar``, its RANSAC seeded with ``seed``) and score it;
+    None when the fit fails."""
     pts, inten = _near(xyz, intensity, T_guess)
-    fit, _ = fit_lidar(pts, inten, T_guess)
+    fit, _ = fit_lidar(pts, inten, T_guess, seed)
     if fit is None:
         return None
     score, n, T = pattern_score(fit.T_lidar_pad, pts, inten)
     return LidarFinding(T, score, n, fit.plane_rms_m)
 
 
-def search(xyz: np.ndarray, intensity: np.ndarray, guesses: tuple[np.ndarray, ...] = ()) -> list[LidarFinding]:
+def search(xyz: np.ndarray, intensity: np.ndarray, seed: int,
+           guesses: tuple[np.ndarray, ...] = ()) -> list[LidarFinding]:
     """Pad poses found in the cloud, best score first: from each guess (e.g. the visual pose carried
     into the LiDAR frame) and from each pad-sized patch of high returns (a patch where a pad of
-    score >= MIN_SCORE was already found is not fitted again)."""
+    score >= MIN_SCORE was already found is not fitted again). ``seed`` seeds every fit's plane
+    RANSAC (the frame's key, :func:`artuga.fusion.frame.frame_seed`): the same cloud gives the same
+    poses bit for bit."""
     xyz = np.asarray(xyz, np.float64)
     intensity = np.asarray(intensity, np.float64)
     found: list[LidarFinding] = []
@@ -181,7 +185,7 @@ def search(xyz: np.ndarray, intensity: np.ndarray, guesses: tuple[np.ndarray, ..
                    for f in found)
 
     def fit(T: np.ndarray) -> None:
-        f = fit_from_guess(xyz, intensity, T)
+        f = fit_from_guess(xyz, intensity, T, seed)
         if f is not None and not any(np.linalg.norm(f.T_lidar_pad[:3, 3] - g.T_lidar_pad[:3, 3]) < 0.1
                                      and abs(f.score - g.score) < 0.02 for g in found):
             found.append(f)

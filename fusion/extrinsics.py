@@ -33,6 +33,7 @@ import numpy as np
 from artuga.core.errors import DataError
 from artuga.datasets.capture import CaptureLayout, list_frames
 from artuga.fusion.extrinsics_solve import MIN_VIEWS, View, solve_consensus, solve_lidar, solve_thermal
+from artuga.fusion.frame import frame_seed
 from artuga.fusion.marker_lidar import fit_lidar
 from artuga.fusion.marker_pose import pad_top_plane, reprojection_rms
 from artuga.fusion.marker_thermal import detect_thermal, read_thermal_kelvin
@@ -86,7 +87,8 @@ def _measure_lidar(view: View, layout: CaptureLayout, T_vl: np.ndarray) -> None:
     except DataError as exc:
         view.reasons["lidar"] = str(exc).split(": ", 1)[-1]
         return
-    view.lidar, reason = fit_lidar(cloud.xyz, cloud.intensity, invert(T_vl) @ view.visual.T_cam_pad)  # type: ignore[union-attr]
+    view.lidar, reason = fit_lidar(cloud.xyz, cloud.intensity, invert(T_vl) @ view.visual.T_cam_pad,  # type: ignore[union-attr]
+                                   frame_seed(view.frame))
     if view.lidar is None:
         view.reasons["lidar"] = reason
     else:

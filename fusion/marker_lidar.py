@@ -1,12 +1,16 @@
 """The ArTuga marker in a LiDAR cloud: the pad-top plane and the retro-reflective pattern on it.
 
 :func:`fit_lidar` takes the returns near a guessed pad pose, finds the pad-top plane
-(open3d RANSAC on the retro-reflective returns, intensity > HIGH_INTENSITY, then a
+(a seeded RANSAC on the retro-reflective returns, intensity > HIGH_INTENSITY, then a
 least-squares refit), moves every return along its ray onto that plane (this removes the
 range noise in the plane), then finds the in-plane centre and yaw by matching the pattern
 of retro-reflective returns to the pad's reflectivity map
 (:func:`artuga.geometry.marker.marker_textures`): a minAreaRect start, the 90 degree
 ambiguity resolved with the guess, then maximum overlap with the blurred map.
+
+The RANSAC is :func:`artuga.fusion.register.ransac_plane` (numpy, seeded by the caller with
+the frame's key, :func:`artuga.fusion.frame.frame_seed`), so a fit is the same bit for bit
+in every run and worker; open3d's ``segment_plane`` was not, even seeded and on one thread.
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ import math
 import cv2
 import numpy as np
 from artuga.fusion.marker_pose import LidarFit
+from artuga.fusion.register import ransac_plane
 from artuga.geometry import marker
 from artuga.geometry.se3 import apply, rigid
 
 HIGH_INTENSITY = 120.0  # retro-reflective returns (white field ~160, ring ~240; diffuse <= 100)
+RANSAC_ITERATIONS = 300
+RANSAC_THRESHOLD_M = 0.04
 
 
 def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -71,16 +78,17 @@ def _to_pad_xy(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], 1)
 
 
-def fit_lidar(xyz: np.ndarray, intensity: np.ndarray, T_lidar_pad_guess: np.ndarray) -> tuple[LidarFit | None, str]:
+def fit_lidar(xyz: np.ndarray, intensity: np.ndarray, T_lidar_pad_guess: np.ndarray,
+              seed: int) -> tuple[LidarFit | None, str]:
     """Pad pose in the LiDAR frame from the returns near the guessed pad (see the module docstring).
 
     xyz: (N, 3) LiDAR-frame points; intensity: (N,) (0-255, retro-reflectors above
     HIGH_INTENSITY); T_lidar_pad_guess: (4, 4), e.g. the visual pose through the current
-    LiDAR extrinsic: it may be off by a few degrees and some 20 cm. Returns (fit, "") or
+    LiDAR extrinsic: it may be off by a few degrees and some 20 cm; seed: the plane RANSAC's
+    (the frame's key, :func:`artuga.fusion.frame.frame_seed`). Returns (fit, "") or
     (None, reason); the fit's plane is :func:`artuga.fusion.marker_pose.pad_top_plane` of
     its pose, its top_points the returns on the pad top.
     """
-    import open3d as o3d
     from scipy.optimize import minimize
 
     centre = apply(T_lidar_pad_guess, np.array([[0, 0, marker.PAD_HEIGHT]]))[0]
@@ -89,12 +97,14 @@ def fit_lidar(xyz: np.ndarray, intensity: np.ndarray, T_lidar_pad_guess: np.ndar
     high = inten > HIGH_INTENSITY
     if high.sum() < 60:
         return None, f"only {int(high.sum())} retro-reflective LiDAR returns near the pad"
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[high]))
-    o3d.utility.random.seed(0)
-    model, inliers = pc.segment_plane(distance_threshold=0.04, ransac_n=3, num_iterations=300)
-    if len(inliers) < 50:
+    hp = pts[high]
+    hypothesis = ransac_plane(hp, seed, RANSAC_ITERATIONS, RANSAC_THRESHOLD_M)
+    if hypothesis is None:
         return None, "no plane in the retro-reflective LiDAR returns"
-    n, h = _fit_plane(pts[high][inliers])
+    inliers = np.abs(hp @ hypothesis[0] + hypothesis[1]) < RANSAC_THRESHOLD_M
+    if np.count_nonzero(inliers) < 50:
+        return None, "no plane in the retro-reflective LiDAR returns"
+    n, h = _fit_plane(hp[inliers])
     # least-squares refit on the retro-reflective returns near that plane: they all lie on the pad top,
     # inside the ring (the pad's sides and the ground 8 cm below would tilt and lower the plane)
     for _ in range(2):

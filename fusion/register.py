@@ -67,16 +67,14 @@ def coarse_rays(cam: CameraModel, step: int) -> tuple[np.ndarray, np.ndarray, np
     return _GRIDS[key]
 
 
-def fit_plane(points: np.ndarray, seed: int, iterations: int = 64,
-              threshold: float = PLANE_THRESHOLD_M) -> tuple[np.ndarray, float] | None:
-    """RANSAC plane n . p + d = 0 (|n| = 1) through (N, 3) points, refined by least squares on the inliers.
-
-    Returns (n (3,), d) with the camera origin on the positive side (d > 0), or None.
-    """
-    n_pts = points.shape[0]
-    if n_pts < PLANE_MIN_POINTS:
-        return None
+def ransac_plane(points: np.ndarray, seed: int, iterations: int,
+                 threshold: float) -> tuple[np.ndarray, float] | None:
+    """The RANSAC hypothesis n . p + d = 0 (|n| = 1) through 3 of the (N, 3) points with the most points
+    within ``threshold`` (counted on a seeded sample of at most 2000 points); None when every triple
+    is degenerate. Seeded numpy only, so the same points and seed give the same plane bit for bit
+    (in any process, with any number of threads)."""
     rng = np.random.default_rng(seed)
+    n_pts = points.shape[0]
     sample = points if n_pts <= 2000 else points[rng.choice(n_pts, 2000, replace=False)]
     tri = sample[rng.integers(0, sample.shape[0], (iterations, 3))]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -89,7 +87,22 @@ def fit_plane(points: np.ndarray, seed: int, iterations: int = 64,
     dist = np.abs(sample @ normals.T + ds)  # (S, iterations)
     counts = (dist < threshold).sum(axis=0)
     best = int(np.argmax(counts))
-    n, d = normals[best], ds[best]
+    return normals[best], float(ds[best])
+
+
+def fit_plane(points: np.ndarray, seed: int, iterations: int = 64,
+              threshold: float = PLANE_THRESHOLD_M) -> tuple[np.ndarray, float] | None:
+    """RANSAC plane n . p + d = 0 (|n| = 1) through (N, 3) points, refined by least squares on the inliers.
+
+    Returns (n (3,), d) with the camera origin on the positive side (d > 0), or None.
+    """
+    n_pts = points.shape[0]
+    if n_pts < PLANE_MIN_POINTS:
+        return None
+    hypothesis = ransac_plane(points, seed, iterations, threshold)
+    if hypothesis is None:
+        return None
+    n, d = hypothesis
     inliers = points[np.abs(points @ n + d) < threshold]
     if inliers.shape[0] < max(PLANE_MIN_POINTS, PLANE_MIN_INLIERS * n_pts):
         return None

@@ -12,7 +12,7 @@ import pytest
 from annotate_fixtures import annotated, raw_capture  # noqa: F401 (fixtures)
 from artuga.annotate import evidence, lidar_search
 from artuga.annotate.frame import visual_pose
-from artuga.annotate.records import ANNOTATION_COLUMNS, BOX, VIEWS, read_annotations
+from artuga.annotate.records import ANNOTATION_COLUMNS, VIEWS, read_annotations
 from artuga.annotate.scoring import score_annotations
 from artuga.datasets.capture import read_ground_truth
 from artuga.geometry import marker
@@ -63,10 +63,9 @@ def test_existing_ground_truth_is_refused(raw_capture, tmp_path, cli):  # noqa: 
     assert (cap / "ground_truth.csv").read_bytes() == before and not (cap / "annotations.csv").exists()
 
 
-def test_json_and_workers_do_not_change_the_labels(raw_capture, tmp_path, cli):  # noqa: F811
-    """Four frames, one and two workers: the same labels (open3d's plane RANSAC inside the LiDAR detector is
-    not bit-reproducible from run to run, so a LiDAR pose may move by a fraction of a millimetre and the
-    returns it counts by one); --json prints the documented keys."""
+def test_json_and_workers_do_not_change_the_files(raw_capture, tmp_path, cli):  # noqa: F811
+    """Four frames, one and two workers: the same bytes in every file annotate writes (the LiDAR detector's
+    plane RANSAC is seeded with the frame's key); --json prints the documented keys."""
     from artuga.annotate.auto import AUTO_JSON_KEYS
 
     caps = []
@@ -83,12 +82,13 @@ def test_json_and_workers_do_not_change_the_labels(raw_capture, tmp_path, cli): 
         summary = json.loads(out)
         assert set(AUTO_JSON_KEYS) <= set(summary) and summary["frames"] == 4
         caps.append(cap)
-    one, two = (read_annotations(c / "annotations.csv") for c in caps)
-    for a, b in zip(one, two, strict=True):
-        assert (a["frame"], a["status"], a["objectness"], a["sensors"]) == \
-            (b["frame"], b["status"], b["objectness"], b["sensors"])
-        assert np.allclose([a[c] for c in BOX], [b[c] for c in BOX], atol=0.05, equal_nan=True)
-        assert abs(a["confidence"] - b["confidence"]) < 0.01
+
+    def files(cap):
+        paths = [cap / "annotations.csv", cap / "ground_truth.csv", *sorted((cap / VIEWS).glob("*.jpg"))]
+        return {p.name: p.read_bytes() for p in paths}
+
+    one, two = (files(c) for c in caps)
+    assert len(one) == 2 + 4 and one == two
 
 
 def test_capture_without_calibration(raw_capture, tmp_path, cli):  # noqa: F811
@@ -212,11 +212,22 @@ def _pad_cloud(pattern: bool, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def test_lidar_finds_the_pad_pattern_and_not_a_plain_reflective_sheet():
     rng = np.random.default_rng(0)
     xyz, inten, T = _pad_cloud(True, rng)
-    found = lidar_search.search(xyz, inten)
+    found = lidar_search.search(xyz, inten, 0)
     assert found and found[0].score >= lidar_search.MIN_SCORE
     assert np.linalg.norm(found[0].T_lidar_pad[:3, 3] - T[:3, 3]) < 0.03
     xyz, inten, _ = _pad_cloud(False, rng)
-    assert all(f.score < lidar_search.MIN_SCORE for f in lidar_search.search(xyz, inten))
+    assert all(f.score < lidar_search.MIN_SCORE for f in lidar_search.search(xyz, inten, 0))
+
+
+def test_lidar_search_is_the_same_bit_for_bit_for_a_seed():
+    xyz, inten, T = _pad_cloud(True, np.random.default_rng(1))
+    runs = [lidar_search.search(xyz, inten, seed) for seed in (7, 7, 8)]
+
+    def poses(found):
+        return b"".join(f.T_lidar_pad.tobytes() for f in found)
+
+    assert poses(runs[0]) == poses(runs[1])
+    assert np.linalg.norm(runs[2][0].T_lidar_pad[:3, 3] - T[:3, 3]) < 0.03  # another seed: the same pad
 
 
 def test_hot_spots_without_the_heater_layout_are_not_the_pad():
