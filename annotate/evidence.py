@@ -14,8 +14,9 @@ Rules (docs/annotate.md#how-a-frame-is-decided):
 - the consensus is the group of agreeing findings (one per sensor) with the highest
   confidence ``1 - prod(1 - weight_s * quality_s)``; its box is the one of its most precise
   sensor (visual on the outer ArUco marker, then LiDAR, thermal, visual on the inner marker);
-- the frame is positive when the consensus pad has at least POSITIVE_MIN_FRACTION of its area
-  in the image, or covers that share of the image (the dataset's labelling rule); when the
+- the frame is positive when the consensus pad has at least ``marker.POSITIVE_MIN_FRACTION`` of its
+  area in the image, or covers that share of the image (the marker's labelling rule, the one the
+  simulator labels by); when the
   consensus' findings disagree on that, the most precise positive one is proposed for review;
 - ``auto-accepted``: positive with confidence >= min_confidence, no contradicting finding in
   the image and not at the visibility threshold; ``empty``: no finding puts the pad in the
@@ -28,7 +29,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from artuga.datasets.synth.generate import POSITIVE_MIN_FRACTION
 from artuga.geometry import marker
 from artuga.geometry.camera import CameraModel
 from artuga.geometry.projection import pixel_box
@@ -172,7 +172,7 @@ def _groups(findings: list[Finding], boxes: list[np.ndarray | None], cam: Camera
 
 
 def decide(findings: list[Finding], cam: CameraModel, min_confidence: float,
-           min_visible: float = POSITIVE_MIN_FRACTION) -> Decision:
+           min_visible: float = marker.POSITIVE_MIN_FRACTION) -> Decision:
     """The label of a frame from its findings (see the module docstring for the rules)."""
     if not findings:
         return Decision("empty", 0, None, 1.0, reasons=["no sensor found the marker"])

@@ -18,6 +18,10 @@ Layout (pad coordinates in metres, origin at the pad centre, x east, y north):
 - five heated elements: one in each corner of the ring and one in the middle of
   the +x edge (the asymmetric one gives the orientation in thermal).
 
+When a frame shows the marker (its label, docs/formats.md#capture): POSITIVE_MIN_FRACTION of the
+pad top's projected area is seen, or the seen part covers that share of the image. The simulator
+labels its ground truth by it and auto-annotation decides by it.
+
 Object points for pose estimation (:func:`aruco_object_points`, :func:`heater_object_points`,
 :func:`pad_grid_points`) and the pad-top maps (:func:`marker_textures`: visual albedo,
 heater coverage, LiDAR reflectivity) are given in the pad frame.
@@ -43,6 +47,9 @@ MARKER_IDS = (OUTER_ID, INNER_ID)
 HEATER_SIZE = 0.08
 RING_WIDTH = 0.06  # the grey retro-reflective ring between the white field and the pad edge
 TEXTURE_PX = 2048
+# a frame is a positive when at least this share of the pad top's projected area is seen in the visual
+# image, or the seen part covers at least this share of the image (very low frames)
+POSITIVE_MIN_FRACTION = 0.3
 
 # albedo (visual reflectance, 0..1), LiDAR reflectivity (0..1 Lambertian, > 1 retro-reflective)
 ALBEDO_PAD, ALBEDO_WHITE, ALBEDO_BLACK, ALBEDO_HEATER, ALBEDO_RING = 0.16, 0.86, 0.045, 0.35, 0.55

@@ -34,7 +34,6 @@ from artuga.geometry.projection import pixel_box
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
                  "visible_fraction", "clutter", "decoys"]
-POSITIVE_MIN_FRACTION = 0.3
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
 
 
@@ -70,7 +69,8 @@ def render_frame(index: int, intent: str, seed: int, rig: Rig) -> dict[str, Any]
     visible_px = int(np.count_nonzero(hits.sid == PAD_TOP))
     img_area = rig.visual.width * rig.visual.height
     frac = 0.0 if box is None else visible_px / max(box[1], 1.0)
-    positive = box is not None and (frac >= POSITIVE_MIN_FRACTION or visible_px >= POSITIVE_MIN_FRACTION * img_area)
+    least = marker.POSITIVE_MIN_FRACTION
+    positive = box is not None and (frac >= least or visible_px >= least * img_area)
     name = frame_name(index)
     p = scene.pose
     gt: list[Any] = [name, "", "", "", "", 0]
