@@ -3,13 +3,17 @@
 edits.csv (docs/formats.md#edits): ``frame,decision,xmin,ymin,xmax,ymax``, one row per decided
 frame; ``decision`` is
 
-- ``accept``: the proposal is right (its box for a positive, nothing for a negative);
-- ``reject``: there is no marker to label in this frame (a negative);
+- ``accept``: the proposal is right: its box becomes the label of a positive, a proposed negative
+  stays a negative;
+- ``reject``: the frame shows no marker to label: a negative (objectness 0, no box), whatever
+  was proposed (a marker in view whose proposed box is wrong is a ``correct``, not a reject);
 - ``correct``: the marker is in this box (a positive; continuous visual pixels of the raw image).
 
-Decided frames get status ``reviewed`` and their decision; every edit is checked before
-anything is written (unknown frames, a frame twice, a missing or inverted box, a box outside
-the image), and both files are rewritten under temporary names.
+Decided frames get status ``reviewed`` and their decision, and become labelled rows of
+ground_truth.csv; a frame that needs review and has no edit stays unlabelled there (empty
+objectness). Every edit is checked before anything is written (unknown frames, a frame twice,
+a missing or inverted box, a box outside the image), and both files are rewritten under
+temporary names.
 """
 
 from __future__ import annotations
@@ -73,5 +77,7 @@ def apply_edits(capture: str | Path, edits: str | Path) -> dict[str, Any]:
     write_outputs(root, rows)
     left = sum(r["status"] == "needs-review" for r in rows)
     by = {d: sum(v[0] == d for v in decided.values()) for d in DECISIONS}
+    labelled = [r for r in rows if r["status"] != "needs-review"]
     return {"capture": str(root), "applied": len(decided), **by, "needs_review_left": left,
-            "positives": sum(r["objectness"] == 1 and r["status"] != "needs-review" for r in rows)}
+            "positives": sum(r["objectness"] == 1 for r in labelled),
+            "negatives": sum(r["objectness"] == 0 for r in labelled)}

@@ -12,8 +12,10 @@ whose findings agree (``|``-separated); ``visual``/``thermal``/``lidar`` what ea
 ``reason`` why the frame was flagged (``;``-separated); ``decision`` what a person decided
 (accept, reject, correct; empty until then).
 
-ground_truth.csv gets a row for every frame: its current label (for a frame that needs review,
-the proposal, until a person decides); annotations.csv says which frames those are.
+ground_truth.csv gets a row for every frame: its label (auto-accepted, empty or reviewed), or,
+for a frame that needs review, an unlabelled row (empty objectness and box cells) until a person
+decides (``annotate apply``): a proposal is never a label. ``fuse`` reads such a row as an
+unlabelled image (docs/formats.md#labels).
 """
 
 from __future__ import annotations
@@ -62,10 +64,13 @@ def annotations_text(rows: list[dict[str, Any]]) -> str:
 
 
 def ground_truth_text(rows: list[dict[str, Any]]) -> str:
-    """ground_truth.csv text: one row per frame (boxes rounded to 1/1000 px like the simulator's)."""
+    """ground_truth.csv text: one row per frame (boxes rounded to 1/1000 px like the simulator's); a frame
+    that needs review is unlabelled (empty objectness and box cells): its proposal is not a label."""
     out = []
     for r in rows:
-        if int(r["objectness"]) == 1:
+        if r["status"] == "needs-review":
+            out.append({"frame": r["frame"]})
+        elif int(r["objectness"]) == 1:
             out.append({"frame": r["frame"], **{k: round(float(r[k]), 3) for k in BOX}, "objectness": 1})
         else:
             out.append({"frame": r["frame"], "objectness": 0})

@@ -9,7 +9,9 @@ the review page. The default seeds 9101-9103 were used by no development run (de
 
 Targets (issue 14): >= 95 % of positives at IoU >= 0.8 and >= 90 % at IoU >= 0.9, >= 98 % of
 negatives left empty, no frame below IoU 0.5 accepted (every one flagged for review); review
-page under 1 s per 100 frames.
+page under 1 s per 100 frames. The proposals are scored whatever their status (as before); a
+flagged frame is unlabelled in the written ground_truth.csv, which is scored too: the share of
+frames it labels and the wrong labels among them (none allowed).
 
     .venv/bin/python benchmarks/bench_annotate.py [--frames 200] [--seeds 9101,9102,9103] [--workers 2] [--quick]
                                                   [--out NAME]
@@ -49,7 +51,7 @@ def run_seed(seed: int, frames: int, workers: int) -> dict:
         (cap / "ground_truth.csv").rename(tmp / "truth.csv")
         summary = annotate_capture(cap, AutoOptions(workers=workers))
         rows = read_annotations(cap / ANNOTATIONS)
-        score = score_annotations(rows, truth)
+        score = score_annotations(rows, truth, read_ground_truth(cap))
         t0 = time.perf_counter()
         build_review(cap, tmp / "review.html")
         review_s = time.perf_counter() - t0
@@ -81,22 +83,27 @@ def main() -> None:
         print(f"seed {seed}: {r['positives']} positives: {r['positives_iou80']:.1%} at IoU >= 0.8, "
               f"{r['positives_iou90']:.1%} at IoU >= 0.9 (mean {r['positives_mean_iou']:.3f}), "
               f"{r['positives_auto_accepted']:.1%} auto-accepted; {r['negatives']} negatives: "
-              f"{r['negatives_empty']:.1%} empty; {r['needs_review']:.1%} of frames flagged; wrong and not flagged: "
-              f"{len(r['wrong_not_flagged'])}; {r['seconds_per_frame'] * 1000:.0f} ms/frame with {args.workers} "
-              f"workers; review page {r['review_seconds_per_100_frames']:.2f} s per 100 frames", flush=True)
+              f"{r['negatives_empty']:.1%} empty; {r['needs_review']:.1%} of frames flagged (unlabelled in "
+              f"ground_truth.csv), {r['labelled']:.1%} labelled, {len(r['labelled_wrong'])} of them wrong; wrong and "
+              f"not flagged: {len(r['wrong_not_flagged'])}; {r['seconds_per_frame'] * 1000:.0f} ms/frame with "
+              f"{args.workers} workers; review page {r['review_seconds_per_100_frames']:.2f} s per 100 frames",
+              flush=True)
     worst = {k: min(r[k] for r in runs) for k in TARGETS}
     mean = {k: round(sum(r[k] for r in runs) / len(runs), 4) for k in
-            (*TARGETS, "positives_auto_accepted", "needs_review", "seconds_per_frame", "review_seconds_per_100_frames")}
+            (*TARGETS, "positives_auto_accepted", "needs_review", "labelled", "seconds_per_frame",
+             "review_seconds_per_100_frames")}
     unflagged = sum(len(r["wrong_not_flagged"]) for r in runs)
-    met = all(worst[k] >= v for k, v in TARGETS.items()) and unflagged == 0 and \
+    wrong_labels = sum(len(r["labelled_wrong"]) for r in runs)
+    met = all(worst[k] >= v for k, v in TARGETS.items()) and unflagged == 0 and wrong_labels == 0 and \
         max(r["review_seconds_per_100_frames"] for r in runs) < 1.0
-    print(f"worst of {len(runs)} seeds: {worst}; mean: {mean}; wrong and not flagged: {unflagged}; "
-          f"targets {'met' if met else 'MISSED'}")
+    print(f"worst of {len(runs)} seeds: {worst}; mean: {mean}; wrong and not flagged: {unflagged}; wrong labels in "
+          f"ground_truth.csv: {wrong_labels}; targets {'met' if met else 'MISSED'}")
     if args.quick and args.out is None:
         return
     result = {"benchmark": "artuga annotate auto + review", "frames": frames, "seeds": seeds,
               "workers": args.workers, "quick": args.quick, "targets": TARGETS, "runs": runs, "worst": worst,
-              "mean": mean, "wrong_not_flagged": unflagged, "meets_targets": met, "machine": machine_info()}
+              "mean": mean, "wrong_not_flagged": unflagged, "labelled_wrong": wrong_labels,
+              "meets_targets": met, "machine": machine_info()}
     out = write_result(args.out or "annotate", result)
     print(f"wrote {out}")
 

@@ -7,7 +7,8 @@
       thermal/<frame>.png   16-bit, centi-kelvin
       lidar/<frame>.pcd     x y z intensity (float32), LiDAR frame (.ply, KITTI .bin too)
       ground_truth.csv      frame,xmin,ymin,xmax,ymax,objectness (optional: without it the
-                            capture is unlabelled)
+                            capture is unlabelled; so is a frame it has no row for, or a row
+                            with empty objectness)
 
 The one owner of this layout: :class:`CaptureLayout` (paths), :func:`list_frames` (the
 frame listing every reader uses: frames.csv in order, else visual/*.png sorted),
@@ -166,8 +167,14 @@ def list_frames(root: str | Path) -> tuple[list[str], dict[str, float]]:
 
 
 def read_ground_truth(root: str | Path) -> dict[str, tuple[np.ndarray, int]] | None:
-    """frame -> (box (4,) float64 xyxy visual pixels, objectness) from ground_truth.csv; None without
-    the file (an unlabelled capture). Raises DataError naming the file and row on a bad row."""
+    """frame -> (box (4,) float64 xyxy visual pixels, objectness) of the frames ground_truth.csv labels;
+    None without the file (an unlabelled capture).
+
+    A row with empty objectness (and empty box cells) is an *unlabelled* frame (``annotate auto``
+    writes one for a frame left for review) and is not in the dict, like a frame without a row.
+    Raises DataError naming the file and row on a bad row (a frame twice, objectness other than
+    0/1, a positive without a valid box, an unlabelled row with a box).
+    """
     path = CaptureLayout(Path(root)).ground_truth
     if not path.is_file():
         return None
@@ -176,17 +183,28 @@ def read_ground_truth(root: str | Path) -> dict[str, tuple[np.ndarray, int]] | N
     if missing:
         raise DataError(f"missing columns {missing}", path)
     out: dict[str, tuple[np.ndarray, int]] = {}
+    seen: set[str] = set()
     for i, row in enumerate(df.itertuples(index=False)):
+        frame = str(row.frame)
+        if frame in seen:
+            raise DataError(f"row {i + 2}: frame {frame!r} is listed twice", path)
+        seen.add(frame)
         try:
-            obj = int(float(row.objectness))
+            value = float(row.objectness)
             box = np.array([getattr(row, c) for c in BOX_COLUMNS], dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise DataError(f"row {i + 2}: objectness/box is not a number", path) from exc
-        if obj not in (0, 1):
-            raise DataError(f"row {i + 2}: objectness must be 0 or 1", path)
+        if np.isnan(value):
+            if not np.isnan(box).all():
+                raise DataError(f"row {i + 2}: objectness is empty (an unlabelled frame) but the box is not; "
+                                "give objectness 1 for a positive", path)
+            continue
+        if value not in (0.0, 1.0):
+            raise DataError(f"row {i + 2}: objectness must be 0 or 1 (or empty: unlabelled)", path)
+        obj = int(value)
         if obj == 1 and (not np.all(np.isfinite(box)) or box[2] < box[0] or box[3] < box[1]):
             raise DataError(f"row {i + 2}: a positive needs a finite box with xmin <= xmax, ymin <= ymax", path)
-        out[str(row.frame)] = (box, obj)
+        out[frame] = (box, obj)
     return out
 
 

@@ -5,9 +5,10 @@
 One row per image; ``image`` is relative to the dataset folder and may not leave it. Boxes
 are float xyxy pixels with continuous coordinates (no +1). A negative has objectness 0 and
 empty box cells, a positive objectness 1 and a finite box with ``xmin <= xmax`` and
-``ymin <= ymax``; an *unlabelled* image (fused from a capture without ground truth,
-dataset.yaml ``labelled: false``) has empty objectness and empty box cells and is read as
-objectness ``UNLABELLED`` (-1). ``split`` is train, val or test (absent or empty: train).
+``ymin <= ymax``; an *unlabelled* image (fused from a frame its capture's ground_truth.csv does
+not label, e.g. one left for review; dataset.yaml ``labelled: false``) has empty objectness and
+empty box cells and is read as objectness ``UNLABELLED`` (-1). ``split`` is train, val or test
+(absent or empty: train).
 
 :func:`read_label_arrays` parses and validates the file without pandas (the ``artuga eval``
 fast path: importing pandas costs more than evaluating 10,000 images); :func:`read_labels`
@@ -180,12 +181,14 @@ def read_labels(path: str | Path, root: str | Path | None = None) -> pd.DataFram
 
 
 def refuse_unlabelled(objectness: np.ndarray, path: str | Path, what: str) -> None:
-    """DataError when any image is unlabelled: '<path>: N unlabelled images (...); label them with
-    `artuga annotate` before <what>'."""
+    """DataError when any image is unlabelled: '<path>: N unlabelled images (...); label them before
+    <what>: `artuga annotate` the capture (review, apply) and fuse it again, or `artuga annotate import`'."""
     n = int((np.asarray(objectness) == UNLABELLED).sum())
     if n:
         raise DataError(f"{n} unlabelled image{'s' if n != 1 else ''} (empty objectness); label "
-                        f"{'them' if n != 1 else 'it'} with `artuga annotate` before {what}", path)
+                        f"{'them' if n != 1 else 'it'} before {what}: `artuga annotate auto` the capture, "
+                        "`artuga annotate review` and `artuga annotate apply` the frames left for review, and fuse "
+                        "it again (or `artuga annotate import` labels)", path)
 
 
 def write_labels(path: str | Path, df: pd.DataFrame) -> None:

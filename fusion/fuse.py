@@ -4,9 +4,9 @@ Frames come from the capture listing (:func:`artuga.datasets.capture.list_frames
 fused by :func:`artuga.fusion.frame.fuse_frame` (in worker processes with ``workers`` > 1;
 the bytes do not depend on it), and a rerun resumes: finished images are kept, broken ones
 redone. Labels come from ground_truth.csv, its boxes mapped through the fit
-(:mod:`artuga.fusion.fit`); a capture without ground_truth.csv is *unlabelled*: its rows
-have empty objectness and box cells and dataset.yaml records ``labelled: false``
-(docs/formats.md#labels).
+(:mod:`artuga.fusion.fit`); a frame ground_truth.csv does not label (no file, no row, or a
+row with empty objectness) is *unlabelled*: its row has empty objectness and box cells, and
+dataset.yaml records ``labelled: false`` and ``counts.unlabelled`` (docs/formats.md#labels).
 """
 
 from __future__ import annotations
@@ -148,26 +148,24 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
 
 def label_rows(results: list[FrameResult], truth: dict[str, tuple[np.ndarray, int]] | None, fit,
                ) -> tuple[list[dict[str, Any]], int, int]:
-    """labels.csv rows of the fused frames: (rows, frames missing from ground_truth.csv, boxes cut away).
+    """labels.csv rows of the fused frames: (rows, frames ground_truth.csv does not label, boxes cut away).
 
-    Without ground truth every row is unlabelled (objectness and box cells empty, NaN here);
-    a frame missing from it, or whose box the fit cuts away, is negative (objectness 0).
+    A frame that ground truth does not label (no ground_truth.csv, no row, or a row with empty
+    objectness: a frame left for review) is unlabelled (objectness and box cells empty, NaN here);
+    a labelled positive whose box the fit cuts away is negative (objectness 0).
     """
     from artuga.datasets.labels import BOX_COLUMNS
 
     empty = dict.fromkeys(BOX_COLUMNS, np.nan)
     rows: list[dict[str, Any]] = []
-    missing = emptied = 0
+    unlabelled = emptied = 0
     for r in results:
         if r.status == "skipped":
             continue
         rel = f"images/{r.frame}.png"
-        if truth is None:
+        if truth is None or r.frame not in truth:
+            unlabelled += 1
             rows.append({"image": rel, **empty, "objectness": np.nan})
-            continue
-        if r.frame not in truth:
-            missing += 1
-            rows.append({"image": rel, **empty, "objectness": 0})
             continue
         box, obj = truth[r.frame]
         if obj == 1:
@@ -179,7 +177,7 @@ def label_rows(results: list[FrameResult], truth: dict[str, tuple[np.ndarray, in
             rows.append({"image": rel, **dict(zip(BOX_COLUMNS, b, strict=True)), "objectness": 1})
         else:
             rows.append({"image": rel, **empty, "objectness": 0})
-    return rows, missing, emptied
+    return rows, unlabelled, emptied
 
 
 def _keep_previous_split(labels, path: Path) -> None:
@@ -233,12 +231,14 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
     results = _fuse_frames(calib, root, out, config, jobs, workers, strict, progress, warn)
 
     fit = make_fit(calib.visual.width, calib.visual.height, config.size, config.fit)
-    rows, missing, emptied = label_rows(results, truth, fit)
+    rows, unlabelled, emptied = label_rows(results, truth, fit)
     if truth is None:
         warn(f"{layout.ground_truth} not found: the {len(rows)} images are unlabelled (empty objectness) "
              "until annotated (artuga annotate)")
-    if missing:
-        warn(f"{missing} frames have no row in {layout.ground_truth}: labelled negative")
+    elif unlabelled:
+        warn(f"{unlabelled} frames are not labelled in {layout.ground_truth} (no row, or empty objectness: left "
+             "for review): their images are unlabelled until decided (artuga annotate review, artuga annotate "
+             "apply) and fused again")
     if emptied:
         warn(f"{emptied} boxes fall outside the {config.fit} raster: labelled negative")
     skipped = [r for r in results if r.status == "skipped"]
@@ -254,8 +254,8 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
                              "fuse": {**config.to_dict(),
                                       "thermal_units": "kelvin" if config.thermal_range_k else "auto",
                                       "labels": "ground_truth.csv" if truth is not None else "none"}}
-    if truth is None:
-        counts["unlabelled"] = len(rows)
+    if unlabelled:
+        counts["unlabelled"] = unlabelled
         extra["labelled"] = False
     write_dataset_info(out, DatasetInfo(out.name, (config.size, config.size), list(CHANNELS), extra))
     seconds = time.perf_counter() - t0

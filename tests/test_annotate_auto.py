@@ -23,19 +23,23 @@ def test_labels_the_capture_again(annotated):  # noqa: F811
     cap, truth, summary = annotated
     rows = read_annotations(cap / "annotations.csv")
     assert [r["frame"] for r in rows] == sorted(truth)
-    score = score_annotations(rows, truth)
+    gt = read_ground_truth(cap)
+    score = score_annotations(rows, truth, gt)
     assert score["positives"] >= 8 and score["negatives"] >= 2
     assert score["positives_iou90"] >= 0.9 and score["negatives_empty"] == 1.0
-    assert score["wrong_not_flagged"] == []
+    assert score["wrong_not_flagged"] == [] and score["labelled_wrong"] == []
     assert summary["frames"] == len(rows) and summary["auto_accepted"] + summary["needs_review"] + \
         summary["empty"] == len(rows)
-    # ground_truth.csv: the capture's format (the capture reader takes it), every frame, the same labels
-    gt = read_ground_truth(cap)
-    assert set(gt) == {r["frame"] for r in rows}
-    assert all(gt[r["frame"]][1] == r["objectness"] for r in rows)
+    # ground_truth.csv: the capture's format (the capture reader takes it), a row for every frame, the labels
+    # of the decided frames (a frame that needs review is unlabelled: test_annotate_review)
+    lines = (cap / "ground_truth.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in lines[1:]] == [r["frame"] for r in rows]
+    assert set(gt) == {r["frame"] for r in rows if r["status"] != "needs-review"}
     for r in rows:
-        if r["frame"] in gt and r["objectness"] == 1:
-            assert np.allclose(gt[r["frame"]][0], [r["xmin"], r["ymin"], r["xmax"], r["ymax"]], atol=1e-3)
+        if r["frame"] in gt:
+            assert gt[r["frame"]][1] == r["objectness"]
+            if r["objectness"] == 1:
+                assert np.allclose(gt[r["frame"]][0], [r["xmin"], r["ymin"], r["xmax"], r["ymax"]], atol=1e-3)
     # every frame has its review strip: three panels of the visual image's aspect
     strip = cv2.imread(str(cap / VIEWS / f"{rows[0]['frame']}.jpg"))
     assert strip.shape[1] == 3 * 240 and abs(strip.shape[0] - 180) <= 1

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 from annotate_fixtures import annotated, raw_capture  # noqa: F401 (fixtures)
-from artuga.annotate.records import VIEWS, read_annotations
+from artuga.annotate.records import BOX, VIEWS, read_annotations
 from artuga.datasets.capture import read_ground_truth
 
 
@@ -125,6 +125,60 @@ def test_apply_accept_reject_correct(annotated, tmp_path, cli):  # noqa: F811
     after = {r["frame"]: r for r in read_annotations(cap / "annotations.csv")}
     assert {after[f]["status"] for f in (pos[0], pos[1], neg[0], pos[2])} == {"reviewed"}
     assert after[pos[1]]["decision"] == "correct" and after[pos[0]]["decision"] == "reject"
+
+
+def test_frames_left_for_review_are_unlabelled_until_applied(raw_capture, tmp_path, cli):  # noqa: F811
+    """A frame that needs review gets an unlabelled ground_truth.csv row (its proposal stays in
+    annotations.csv), fuse makes it an unlabelled image that split refuses; applied decisions label it."""
+    import pandas as pd
+    import yaml
+
+    cap = tmp_path / "cap"
+    frames = ("000000", "000001", "000003", "000004")  # a negative and three positives
+    for sub in ("visual", "thermal", "lidar"):
+        (cap / sub).mkdir(parents=True)
+        for f in frames:
+            for p in (raw_capture / sub).glob(f"{f}.*"):
+                shutil.copy(p, cap / sub / p.name)
+    shutil.copy(raw_capture / "calibration.yaml", cap)
+    # no consensus reaches 0.99 (all three sensors at full quality: 0.982), so every positive needs review
+    code, _, err = cli("annotate", "auto", "--capture", cap, "--min-confidence", "0.99", "--workers", 2)
+    assert code == 0, err
+    rows = {r["frame"]: r for r in read_annotations(cap / "annotations.csv")}
+    review = [f for f in frames if rows[f]["status"] == "needs-review"]
+    assert review == ["000001", "000003", "000004"] and rows["000000"]["status"] == "empty"
+    assert all(rows[f]["objectness"] == 1 and np.isfinite(rows[f]["xmin"]) for f in review)  # the proposals
+    lines = (cap / "ground_truth.csv").read_text().splitlines()
+    assert lines[1:] == ["000000,,,,,0", "000001,,,,,", "000003,,,,,", "000004,,,,,"]
+    assert set(read_ground_truth(cap)) == {"000000"}
+
+    ds = tmp_path / "ds"
+    code, _, err = cli("fuse", "--capture", cap, "--out", ds, "--size", "128")
+    assert code == 0, err
+    assert "3 frames are not labelled" in err
+    labels = pd.read_csv(ds / "labels.csv", dtype={"image": str})
+    assert labels["objectness"].isna().tolist() == [False, True, True, True]
+    info = yaml.safe_load((ds / "dataset.yaml").read_text())
+    assert info["labelled"] is False and info["counts"]["unlabelled"] == 3 and info["counts"]["positives"] == 0
+    code, out, err = cli("split", "--data", ds)
+    assert code == 1 and out == "" and len(err.strip().splitlines()) == 1
+    assert "3 unlabelled images" in err and "annotate review" in err and "annotate apply" in err
+
+    edits = tmp_path / "edits.csv"
+    edits.write_text("frame,decision,xmin,ymin,xmax,ymax\n000001,accept,,,,\n000003,reject,,,,\n"
+                     "000004,correct,10,270,256,535\n")
+    code, _, err = cli("annotate", "apply", "--capture", cap, "--edits", edits)
+    assert code == 0, err
+    gt = read_ground_truth(cap)
+    assert set(gt) == set(frames)
+    assert gt["000001"][1] == 1 and np.allclose(gt["000001"][0], [rows["000001"][c] for c in BOX], atol=1e-3)
+    assert gt["000003"][1] == 0 and gt["000004"][1] == 1 and np.allclose(gt["000004"][0], [10, 270, 256, 535])
+    code, _, err = cli("fuse", "--capture", cap, "--out", ds, "--size", "128")  # resumes: only the labels change
+    assert code == 0 and "not labelled" not in err
+    labels = pd.read_csv(ds / "labels.csv", dtype={"image": str})
+    assert labels["objectness"].tolist() == [0, 1, 0, 1]
+    info = yaml.safe_load((ds / "dataset.yaml").read_text())
+    assert "labelled" not in info and "unlabelled" not in info["counts"]
 
 
 @pytest.mark.parametrize("content, message", [

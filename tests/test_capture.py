@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -60,9 +61,16 @@ def test_ground_truth(tmp_path: Path) -> None:
     gt = read_ground_truth(tmp_path)
     assert gt is not None and list(gt) == ["000000", "000001"]
     assert np.array_equal(gt["000000"][0], [1, 2, 30.5, 40]) and gt["000000"][1] == 1 and gt["000001"][1] == 0
-    path.write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,5,2,1,4,1\n")
-    with pytest.raises(DataError, match="row 2: a positive needs"):
-        read_ground_truth(tmp_path)
+    # a row with empty objectness is an unlabelled frame (annotate auto: left for review): not in the dict
+    path.write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,,,,,\n000001,,,,,0\n")
+    assert list(read_ground_truth(tmp_path)) == ["000001"]
+    for rows, message in (("000000,5,2,1,4,1", "row 2: a positive needs"),
+                          ("000000,1,2,3,4,", "row 2: objectness is empty (an unlabelled frame) but the box is not"),
+                          ("000000,,,,,0.5", "row 2: objectness must be 0 or 1"),
+                          ("000000,,,,,0\n000000,,,,,1", "row 3: frame '000000' is listed twice")):
+        path.write_text("frame,xmin,ymin,xmax,ymax,objectness\n" + rows + "\n")
+        with pytest.raises(DataError, match=re.escape(message)):
+            read_ground_truth(tmp_path)
     path.write_text("frame,xmin,ymin,xmax,objectness\n")
     with pytest.raises(DataError, match="missing columns"):
         read_ground_truth(tmp_path)

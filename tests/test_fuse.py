@@ -361,13 +361,31 @@ def test_unlabelled_capture(cli, capture: Path, tmp_path: Path) -> None:
     info = yaml.safe_load((out / "dataset.yaml").read_text())
     assert info["labelled"] is False and info["counts"]["unlabelled"] == 3 and info["fuse"]["labels"] == "none"
     assert len(list((out / "images").glob("*.png"))) == 3
-    # a rerun resumes and keeps the rows unlabelled; a labelled capture records no 'labelled' key
+    # a rerun resumes and keeps the rows unlabelled
     code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--json")
     assert code == 0 and json.loads(stdout)["resumed"] == 3
     assert (out / "labels.csv").read_text().splitlines()[1:] == lines[1:]
-    (capture / "ground_truth.csv").write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,,,,,0\n")
-    code, _, err = cli("fuse", "--capture", capture, "--out", tmp_path / "ds2")
+
+
+def test_frames_ground_truth_does_not_label_are_unlabelled(cli, capture: Path, tmp_path: Path) -> None:
+    """A ground_truth.csv row with empty objectness (a frame annotate left for review) and a frame without a
+    row are unlabelled, not negatives; once every frame is labelled, a rerun records no 'labelled' key."""
+    gt = capture / "ground_truth.csv"
+    gt.write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,,,,,0\n000001,,,,,\n")
+    out = tmp_path / "ds"
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--json")
     assert code == 0, err
-    info = yaml.safe_load((tmp_path / "ds2" / "dataset.yaml").read_text())
+    assert "2 frames are not labelled" in err and "annotate apply" in err
+    assert json.loads(stdout)["counts"] == {"images": 3, "positives": 0, "negatives": 1, "skipped": 0,
+                                            "unlabelled": 2}
+    assert (out / "labels.csv").read_text().splitlines()[1:] == [
+        "images/000000.png,,,,,0", "images/000001.png,,,,,", "images/000002.png,,,,,"]
+    info = yaml.safe_load((out / "dataset.yaml").read_text())
+    assert info["labelled"] is False and info["counts"]["unlabelled"] == 2
+    assert info["fuse"]["labels"] == "ground_truth.csv"
+    gt.write_text("frame,xmin,ymin,xmax,ymax,objectness\n000000,,,,,0\n000001,,,,,0\n000002,,,,,0\n")
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--json")
+    assert code == 0 and json.loads(stdout)["resumed"] == 3 and "not labelled" not in err
+    info = yaml.safe_load((out / "dataset.yaml").read_text())
     assert "labelled" not in info and "unlabelled" not in info["counts"]
-    assert (tmp_path / "ds2" / "labels.csv").read_text().splitlines()[1] == "images/000000.png,,,,,0"
+    assert (out / "labels.csv").read_text().splitlines()[1:] == [f"images/{f:06d}.png,,,,,0" for f in range(3)]

@@ -21,8 +21,8 @@ _AUTO = AutoOptions()
 HELP = {
     "auto": "Label every frame of a capture from the marker's three signatures (ArUco ids, heater layout, LiDAR "
             "reflectivity pattern), cross-checked through calibration.yaml; writes ground_truth.csv and "
-            "annotations.csv. For a frame that needs review, ground_truth.csv holds the proposal until a person "
-            "decides (annotate review, annotate apply).",
+            "annotations.csv. A frame that needs review is unlabelled in ground_truth.csv (its proposal is in "
+            "annotations.csv) until a person decides (annotate review, annotate apply).",
     "review": "Write one self-contained HTML page: every frame's visual, thermal and LiDAR views with the box, "
               "the frames that need review first (lowest confidence first), each with why it was flagged.",
     "apply": "Apply a person's decisions (accept, reject, corrected box) to ground_truth.csv and annotations.csv.",
@@ -64,7 +64,7 @@ def auto(
         info(f"annotated {summary['frames']} frames of {capture} in {summary['seconds']:.1f} s: "
              f"{summary['auto_accepted']} auto-accepted, {summary['needs_review']} need review, "
              f"{summary['empty']} empty; next: artuga annotate review --capture {capture} --out review.html "
-             "(the rows of the frames that need review hold proposals until artuga annotate apply)")
+             "(the frames that need review are unlabelled in ground_truth.csv until artuga annotate apply)")
 
 
 REVIEW_EXAMPLES = """
@@ -91,7 +91,8 @@ Examples:
 
   artuga annotate apply --capture capture --edits edits.csv
 
-edits.csv: frame,decision,xmin,ymin,xmax,ymax with decision accept, reject (no marker) or correct (the box).
+edits.csv: frame,decision,xmin,ymin,xmax,ymax with decision accept (the proposal), reject (no marker in
+view: a negative) or correct (the marker is in the box given); frames without an edit are left as they are.
 """
 
 
@@ -104,7 +105,7 @@ def apply(
 
     s = apply_edits(capture, edits)
     info(f"applied {s['applied']} decisions ({s['accept']} accept, {s['reject']} reject, {s['correct']} correct); "
-         f"{s['needs_review_left']} frames still need review")
+         f"{s['needs_review_left']} frames still need review (unlabelled in ground_truth.csv)")
 
 
 EXPORT_EXAMPLES = """
