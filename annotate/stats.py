@@ -6,8 +6,8 @@ came from (dataset.yaml ``source`` -> the capture's frames.csv, matched by frame
 augmented copy takes its original's), which modalities are switched on (a channel that is all
 zeros is off) and each channel's pixel statistics.
 
-Capture (docs/formats.md#capture): counts from ground_truth.csv (a frame without a row is
-unlabelled) and annotations.csv's statuses, boxes in visual pixels, altitude from frames.csv,
+Capture (docs/formats.md#capture): counts from ground_truth.csv (a frame without a row, or with
+empty objectness, is unlabelled) and annotations.csv's statuses, boxes in visual pixels, altitude from frames.csv,
 which sensor files each frame has, and per-sensor statistics (visual grey level, temperature,
 LiDAR returns and intensity) over up to 200 evenly spaced frames (artuga.annotate.capture_stats).
 
