@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from artuga.augment.activation import DEFAULT_SHARES, shares_tuple
 from artuga.augment.channels import CHANNELS
 from artuga.augment.dropout import drop_modalities, random_drop
 from artuga.augment.fog import fog
@@ -55,9 +56,13 @@ class Pipeline:
     steps: tuple[Step, ...] = ()
     channels: tuple[str, ...] = CHANNELS
 
-    def __call__(self, image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator
-                 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
-        """image ``(H, W, 3)`` uint8, boxes ``(N, 4)`` -> new image, boxes, names of the ops applied."""
+    def __call__(self, image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator,
+                 disabled: Sequence[str] = ()) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """image ``(H, W, 3)`` uint8, boxes ``(N, 4)`` -> new image, boxes, names of the ops applied.
+
+        ``disabled``: modalities switched off after every step (an activation case,
+        artuga.augment.activation), zeroed as ``artuga eval --disable`` does.
+        """
         out = image
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
         applied: list[str] = []
@@ -73,6 +78,9 @@ class Pipeline:
             for key, (lo, hi) in step.ranges.items():
                 kwargs[key] = float(lo) if lo == hi else float(rng.uniform(lo, hi))
             out, b, desc = apply_op(step.name, out, b, rng, channels=self.channels, **kwargs)
+            applied.append(desc)
+        if disabled:
+            out, b, desc = drop_modalities(out, b, rng, tuple(disabled), self.channels)
             applied.append(desc)
         if out is image:
             out = image.copy()
@@ -100,12 +108,25 @@ class AugmentConfig:
     drop: tuple[str, ...] = ()
     drop_p: float = 0.0
     lidar_encoding: str = "intensity"
+    # modality activation cases (artuga.augment.activation): (case, share) per case, None = off
+    activation: tuple[tuple[str, float], ...] | None = shares_tuple(DEFAULT_SHARES)
+    brightness_p: float = 1.0  # share of the copies that get a brightness change (when brightness is set)
+    fog_p: float = 1.0  # share of the copies that get fog (when fog is set)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
-                "brightness": None if self.brightness is None else list(self.brightness),
-                "fog": None if self.fog is None else list(self.fog),
-                "drop": list(self.drop), "drop_p": self.drop_p, "lidar_encoding": self.lidar_encoding}
+        d: dict[str, Any] = {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
+                             "brightness": None if self.brightness is None else list(self.brightness),
+                             "fog": None if self.fog is None else list(self.fog),
+                             "drop": list(self.drop), "drop_p": self.drop_p, "lidar_encoding": self.lidar_encoding}
+        # keys added later are written only when they change something, so a dataset augmented
+        # without them reads (and hashes) exactly as before they existed
+        if self.brightness is not None and self.brightness_p != 1.0:
+            d["brightness_p"] = self.brightness_p
+        if self.fog is not None and self.fog_p != 1.0:
+            d["fog_p"] = self.fog_p
+        if self.activation is not None:
+            d["activation"] = dict(self.activation)
+        return d
 
 
 def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) -> Pipeline:
@@ -116,9 +137,9 @@ def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) ->
     if config.vflip > 0:
         steps.append(Step("vflip", config.vflip))
     if config.brightness is not None:
-        steps.append(Step("brightness", 1.0, ranges={"percent": config.brightness}))
+        steps.append(Step("brightness", config.brightness_p, ranges={"percent": config.brightness}))
     if config.fog is not None:
-        steps.append(Step("fog", 1.0, params={"lidar_encoding": config.lidar_encoding},
+        steps.append(Step("fog", config.fog_p, params={"lidar_encoding": config.lidar_encoding},
                           ranges={"percent": config.fog}))
     if config.salt_pepper > 0:
         steps.append(Step("salt_pepper", 1.0, params={"amount": config.salt_pepper}))

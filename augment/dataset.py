@@ -20,6 +20,8 @@ from typing import Any
 import cv2
 import numpy as np
 import pandas as pd
+from artuga.augment.activation import CASES, disabled_of, plan_cases
+from artuga.augment.channels import CHANNELS
 from artuga.augment.compose import AugmentConfig, Pipeline, build_pipeline
 from artuga.augment.fog import LIDAR_ENCODINGS
 from artuga.core.errors import DataError, UsageError
@@ -44,6 +46,7 @@ class _Task:
     copies: tuple[str, ...]  # relative output names of the augmented copies
     row: int  # CSV line, for messages
     size: tuple[int, int]  # dataset.yaml image_size (W, H): every image must have it
+    disabled: tuple[tuple[str, ...], ...] = ()  # per copy: modalities its activation case switches off
 
 
 def plan_copies(n_images: int, train_index: np.ndarray, copies: int | None, seed: int) -> np.ndarray:
@@ -98,7 +101,7 @@ def _process(task: _Task, root: str, pipeline: Pipeline, seed: int) -> list[tupl
     rows = []
     for k, name in enumerate(task.copies, start=1):
         rng = np.random.default_rng([seed, task.index, k])
-        out, nb, ops = pipeline(image, boxes, rng)
+        out, nb, ops = pipeline(image, boxes, rng, task.disabled[k - 1] if task.disabled else ())
         ok, buf = cv2.imencode(".png", out, PNG_PARAMS)
         if not ok:
             raise DataError("cannot encode PNG", Path(root) / name)
@@ -134,6 +137,9 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
     unknown = [d for d in config.drop if d not in channels]
     if unknown:
         raise UsageError(f"--drop: unknown modality {','.join(unknown)} (channels are {','.join(channels)})")
+    if config.activation is not None and sorted(channels) != sorted(CHANNELS):
+        raise DataError(f"activation cases need the channels {list(CHANNELS)}, channels are {list(channels)} "
+                        "(--activation off)", data / "dataset.yaml")
     enc = config.lidar_encoding if config.lidar_encoding != "auto" else lidar_encoding_of(info)
     config = AugmentConfig(**{**config.__dict__, "lidar_encoding": enc})
     pipeline = build_pipeline(config, channels)
@@ -148,6 +154,8 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
     train_index = np.flatnonzero(df["split"].to_numpy() == "train")
     per = np.zeros(len(df), dtype=int)
     per[train_index] = plan_copies(len(df), train_index, copies, seed)
+    plan = plan_cases(int(per.sum()), dict(config.activation), seed) if config.activation else None
+    cases = iter(plan) if plan is not None else None
     taken = set(rels)
     tasks: list[_Task] = []
     boxes = df[BOX_COLUMNS].to_numpy(dtype=np.float64)
@@ -159,8 +167,9 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
                             "dataset", labels_path)
         taken.update(names)
         b = boxes[i]
+        off = tuple(disabled_of(next(cases), channels) for _ in names) if cases is not None else ()
         tasks.append(_Task(i, rel, str(srcs[i]), (float(b[0]), float(b[1]), float(b[2]), float(b[3])),
-                           names, i + 2, (int(info.image_size[0]), int(info.image_size[1]))))
+                           names, i + 2, (int(info.image_size[0]), int(info.image_size[1])), off))
 
     with atomic_dir(out, overwrite=overwrite) as tmp:
         results = _run(tasks, str(tmp), pipeline, seed, workers, progress)
@@ -173,9 +182,10 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
                             "copies": "auto" if copies is None else int(copies), **config.to_dict()}
         write_dataset_info(tmp, DatasetInfo(info.name, info.image_size, list(channels), extra))
     n_copies = int(per.sum())
+    activation = {k: plan.count(k) for k in CASES} if plan is not None else None
     return {"data": str(data), "out": str(out), "originals": len(df), "copies": n_copies,
-            "images": len(df) + n_copies, "counts": counts, "seed": int(seed), "workers": int(workers),
-            "lidar_encoding": enc, "seconds": round(time.perf_counter() - t0, 3)}
+            "images": len(df) + n_copies, "counts": counts, "activation": activation, "seed": int(seed),
+            "workers": int(workers), "lidar_encoding": enc, "seconds": round(time.perf_counter() - t0, 3)}
 
 
 def _run(tasks: list[_Task], root: str, pipeline: Pipeline, seed: int, workers: int,

@@ -1,7 +1,8 @@
 """`--preview`: one image under each op and strength, like the paper's weather figure.
 
 Columns are the ops (original, flips, salt-and-pepper, bright/dark 10/50/90 %,
-fog 10-50/50-90/90-100 %, modality dropout); rows are the stack shown as
+fog 10-50/50-90/90-100 %, then the activation cases with sensors off, or the
+modality dropout of ``--drop``); rows are the stack shown as
 colour (R = visual, G = thermal, B = LiDAR, named, not guessed from a viewer's
 channel order) and then each channel on its own in grey. The marker box is
 drawn on the stack row.
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from artuga.augment.activation import disabled_of
 from artuga.augment.channels import CHANNELS
 from artuga.augment.compose import AugmentConfig, Pipeline, Step
 from artuga.augment.conditions import CONDITIONS, WEATHER_CONDITIONS
@@ -38,6 +40,10 @@ def preview_columns(config: AugmentConfig) -> list[tuple[str, tuple[Step, ...]]]
                           for s in steps)
         cols.append((label.replace("Fog ", "fog ").replace("Bright ", "bright ").replace("Dark ", "dark "),
                      steps))
+    if config.activation is not None and not config.drop:  # the activation cases other than 'all'
+        for key in (k for k, share in config.activation if k != "all" and share > 0):
+            cols.append((f"on {key}", (Step("drop_modalities", params={"drop": disabled_of(key)}),)))
+        return cols
     for name in config.drop or ("lidar",):
         cols.append((f"drop {name}", (Step("drop_modalities", params={"drop": (name,)}),)))
     return cols

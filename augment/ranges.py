@@ -11,8 +11,9 @@ _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)"
 _RANGE = re.compile(rf"^\s*({_NUMBER})\s*(?:-\s*({_NUMBER})\s*)?$")
 
 
-def parse_percent_range(text: str, option: str, low: float, high: float) -> tuple[float, float]:
-    """Parse ``'A-B'`` (or a single ``'A'``) in percent into ``(A, B)``.
+def parse_percent_range(text: str, option: str, low: float, high: float,
+                        unit: str = "percent") -> tuple[float, float]:
+    """Parse ``'A-B'`` (or a single ``'A'``) in percent (or ``unit``) into ``(A, B)``.
 
     Signed values are allowed (``'-90--10'``, ``'-50-50'``). Raises UsageError
     naming ``option`` when the text is not a range, ``A > B``, or a bound lies
@@ -20,14 +21,14 @@ def parse_percent_range(text: str, option: str, low: float, high: float) -> tupl
     """
     m = _RANGE.match(str(text))
     if m is None:
-        raise UsageError(f"{option} must be a range A-B in percent, e.g. 50-90 (got {text!r})")
+        raise UsageError(f"{option} must be a range A-B in {unit}, e.g. 50-90 (got {text!r})")
     a = float(m.group(1))
     b = float(m.group(2)) if m.group(2) is not None else a
     if a > b:
         raise UsageError(f"{option} range must have A <= B (got {text!r}; "
                          f"did you mean {m.group(2)}-{m.group(1)}?)")
     if a < low or b > high:
-        raise UsageError(f"{option} must lie within {low:g}..{high:g} percent (got {text!r})")
+        raise UsageError(f"{option} must lie within {low:g}..{high:g} {unit} (got {text!r})")
     return a, b
 
 

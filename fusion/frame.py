@@ -11,10 +11,10 @@ thermal
     plane elsewhere. Without a usable plane (fewer than 30 points, or under 20 % inliers)
     the plane is z = altitude_m in the visual camera (a nadir camera; frames.csv), and
     with no altitude either, points at infinity (rotation only). Temperatures (16-bit PNG
-    in centi-kelvin) are mapped linearly from ``thermal_range_k`` (default 273.15-333.15 K,
-    0-60 degC, the same for every frame) onto 0-255; ``auto`` stretches each frame's
-    1st-99th percentile. An 8-bit thermal PNG is taken as already normalised. Pixels the
-    thermal camera does not see are 0.
+    in centi-kelvin) are mapped onto 0-255 by :mod:`artuga.fusion.thermal` (``thermal_mode``:
+    ambient, the frame's median + ``thermal_span_k``, by default; fixed ``thermal_range_k``;
+    or a per-frame percentile stretch). An 8-bit thermal PNG is taken as already
+    normalised. Pixels the thermal camera does not see are 0.
 LiDAR
     Projected (:func:`artuga.geometry.projection.project_cloud`) and rendered
     (:mod:`artuga.fusion.lidar_render`) straight into the output raster (K scaled and
@@ -42,6 +42,7 @@ from artuga.fusion import lidar_render
 from artuga.fusion.fit import Fit, make_fit
 from artuga.fusion.options import FuseConfig
 from artuga.fusion.register import registration_maps, scene_plane
+from artuga.fusion.thermal import ThermalMapping, fuse_mapping, normalize_kelvin
 from artuga.geometry.calibration import Calibration
 from artuga.geometry.projection import project_cloud
 
@@ -69,8 +70,8 @@ def read_visual(path: Path) -> np.ndarray:
     return img
 
 
-def read_thermal(path: Path, range_k: tuple[float, float] | None) -> np.ndarray:
-    """(H, W) float32 in [0, 1] (temperature normalised), or DataError naming the file."""
+def read_thermal(path: Path, mapping: ThermalMapping) -> np.ndarray:
+    """(H, W) float32 in [0, 1] (temperature mapped by artuga.fusion.thermal), or DataError naming the file."""
     import cv2
 
     if not path.is_file():
@@ -84,13 +85,7 @@ def read_thermal(path: Path, range_k: tuple[float, float] | None) -> np.ndarray:
         return img.astype(np.float32) / 255.0
     if img.dtype != np.uint16:
         raise DataError(f"thermal image is {img.dtype}, expected 16-bit centi-kelvin or 8-bit", path)
-    kelvin = img.astype(np.float32) / 100.0
-    if range_k is None:
-        lo, hi = np.percentile(kelvin, [1, 99])
-        hi = max(hi, lo + 0.5)
-    else:
-        lo, hi = range_k
-    return np.clip((kelvin - lo) / (hi - lo), 0.0, 1.0)
+    return normalize_kelvin(img.astype(np.float32) / 100.0, mapping)
 
 
 def lidar_channel(calib: Calibration, cloud: Cloud, fit: Fit, config: FuseConfig) -> np.ndarray:
@@ -132,7 +127,7 @@ def fuse_frame(calib: Calibration, layout_root: Path, frame: str, altitude: floa
     if visual.shape != (vis_cam.height, vis_cam.width):
         raise DataError(f"visual image is {visual.shape[1]}x{visual.shape[0]}, calibration says "
                         f"{vis_cam.width}x{vis_cam.height}", layout.visual(frame))
-    thermal = read_thermal(layout.thermal(frame), config.thermal_range_k)
+    thermal = read_thermal(layout.thermal(frame), fuse_mapping(config))
     assert calib.thermal is not None
     if thermal.shape != (calib.thermal.height, calib.thermal.width):
         raise DataError(f"thermal image is {thermal.shape[1]}x{thermal.shape[0]}, calibration says "

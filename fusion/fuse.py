@@ -20,6 +20,7 @@ from artuga.core.errors import DataError
 from artuga.fusion.fit import make_fit
 from artuga.fusion.frame import FrameResult, fuse_frame
 from artuga.fusion.options import FuseConfig
+from artuga.fusion.thermal import fuse_mapping
 from artuga.geometry.calibration import Calibration
 
 
@@ -252,7 +253,7 @@ def fuse_capture(capture: str | Path, out: str | Path, config: FuseConfig, worke
               "negatives": int(sum(r["objectness"] == 0 for r in rows)), "skipped": len(skipped)}
     extra: dict[str, Any] = {"source": str(root.resolve()), "counts": counts, "lidar_encoding": config.lidar_render,
                              "fuse": {**config.to_dict(),
-                                      "thermal_units": "kelvin" if config.thermal_range_k else "auto",
+                                      "thermal_units": fuse_mapping(config).units,
                                       "labels": "ground_truth.csv" if truth is not None else "none"}}
     if unlabelled:
         counts["unlabelled"] = unlabelled

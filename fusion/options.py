@@ -10,6 +10,7 @@ from typing import Any
 
 FIT_MODES = ("letterbox", "crop", "stretch")
 THERMAL_DEPTHS = ("plane", "lidar")
+THERMAL_MODES = ("ambient", "fixed", "percentile")  # artuga.fusion.thermal
 RENDER_MODES = ("intensity", "range", "depth")  # what a LiDAR image's pixel holds (fusion/lidar_render.py)
 DEFAULT_MAX_RANGE = 80.0  # metres mapped to the largest code (range/depth rendering)
 
@@ -34,8 +35,10 @@ class RenderConfig:
 class FuseConfig:
     """How a capture is fused (docs/fusion.md).
 
-    size: output images are size x size; fit: FIT_MODES; thermal_range_k: kelvin mapped onto
-    0-255, None for a per-frame 1-99 % stretch; thermal_depth: THERMAL_DEPTHS (scene depth of
+    size: output images are size x size; fit: FIT_MODES; thermal_mode: THERMAL_MODES (how
+    kelvin become grey levels, artuga.fusion.thermal); thermal_range_k: the fixed mode's kelvin
+    mapped onto 0-255 (None: the percentile mode); thermal_span_k: the ambient mode's kelvin
+    around the frame's median mapped onto 0-255; thermal_depth: THERMAL_DEPTHS (scene depth of
     the thermal registration); thermal_densify: nearest-return dilation (px) of the per-pixel
     LiDAR depth; lidar_render: RENDER_MODES; lidar_intensity_max: intensity mapped to 255;
     lidar_max_range: metres mapped to 255 (range/depth); lidar_densify: nearest-return dilation
@@ -51,10 +54,22 @@ class FuseConfig:
     lidar_intensity_max: float = 255.0
     lidar_max_range: float = DEFAULT_MAX_RANGE
     lidar_densify: int = 1
+    thermal_mode: str = "ambient"
+    thermal_span_k: tuple[float, float] = (-10.0, 30.0)
 
     def to_dict(self) -> dict[str, Any]:
+        """The options as dataset.yaml's ``fuse`` block records them: the thermal mode and span
+        only in the ambient mode, so a fixed or percentile dataset is recorded exactly as before
+        the modes existed (``thermal_range_k`` a list, or null)."""
         d = asdict(self)
         d["thermal_range_k"] = None if self.thermal_range_k is None else list(self.thermal_range_k)
+        if self.thermal_mode == "ambient":
+            d["thermal_range_k"] = None
+            d["thermal_span_k"] = list(self.thermal_span_k)
+        else:
+            if self.thermal_mode == "percentile":
+                d["thermal_range_k"] = None
+            del d["thermal_mode"], d["thermal_span_k"]
         return d
 
 

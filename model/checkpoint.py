@@ -21,6 +21,7 @@ from typing import Any
 import torch
 from artuga.core.errors import DataError
 from artuga.core.io import atomic_path
+from artuga.model.vit_plain import build_model
 from artuga.model.vital import ViTAL, ViTALConfig
 
 FORMAT = "artuga.vital"
@@ -80,7 +81,7 @@ def model_from_checkpoint(path: str | Path, map_location: str | torch.device = "
                           expect_preset: str | None = None) -> tuple[ViTAL, dict[str, Any]]:
     """(model in eval mode with the checkpoint's weights, checkpoint dict)."""
     ckpt = load_checkpoint(path, map_location, expect_preset)
-    model = ViTAL(config_of(ckpt))
+    model = build_model(config_of(ckpt))
     try:
         model.load_state_dict(ckpt["model"])
     except RuntimeError as exc:

@@ -46,6 +46,8 @@ def export_onnx(model_path: str | Path, onnx_path: str | Path, opset: int = OPSE
         meta = {"artuga.config": json.dumps(ckpt["config"]),
                 "artuga.channels": json.dumps(list(ckpt.get("channels", CHANNELS))),
                 "artuga.format": "artuga.vital.onnx/1"}
+        if isinstance(ckpt.get("thermal"), dict):  # the fuse thermal mapping of the training data
+            meta["artuga.thermal"] = json.dumps(ckpt["thermal"])
         for k, v in meta.items():
             entry = proto.metadata_props.add()
             entry.key, entry.value = k, v
@@ -79,4 +81,6 @@ def onnx_metadata(session: Any) -> dict[str, Any]:
         out["config"] = json.loads(meta["artuga.config"])
     if "artuga.channels" in meta:
         out["channels"] = json.loads(meta["artuga.channels"])
+    if "artuga.thermal" in meta:
+        out["thermal"] = json.loads(meta["artuga.thermal"])
     return out

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from artuga.core.errors import DataError, UsageError
 from artuga.datasets.fused import zero_modalities
+from artuga.fusion.thermal import ThermalMapping, model_mapping
 from artuga.model.device import autocast, pick_device
 
 if TYPE_CHECKING:
@@ -161,7 +162,7 @@ class Detector:
     def __init__(self, backend: str, input_size: int, channels: Sequence[str] | None, batch: int = 64,
                  path: Path | None = None, model: torch.nn.Module | None = None,
                  device: torch.device | None = None, session: Any = None, preset: str = "",
-                 epoch: int | None = None) -> None:
+                 epoch: int | None = None, thermal: ThermalMapping | None = None) -> None:
         self.backend = backend
         self.input_size = int(input_size)
         self.channels = [str(c) for c in channels] if channels else None
@@ -172,6 +173,7 @@ class Detector:
         self.session = session
         self.preset = preset
         self.epoch = epoch
+        self.thermal = thermal  # how its training data's thermal channel was fused (None: not recorded)
 
     @classmethod
     def load(cls, path: str | Path, device: str = "auto", batch: int = 64, kind: str = "auto",
@@ -187,13 +189,14 @@ class Detector:
             config = meta.get("config", {})
             size = int(config.get("input_size", session.get_inputs()[0].shape[-1]))
             return cls("onnx", size, meta.get("channels"), batch, path, session=session,
-                       preset=str(config.get("preset", "")))
+                       preset=str(config.get("preset", "")), thermal=model_mapping(meta))
         from artuga.model.checkpoint import model_from_checkpoint
 
         dev = pick_device(device)
         net, ckpt = model_from_checkpoint(path, map_location="cpu")
         return cls("torch", net.config.input_size, ckpt.get("channels"), batch, path, model=net.to(dev).eval(),
-                   device=dev, preset=str(ckpt.get("config", {}).get("preset", "")), epoch=ckpt.get("epoch"))
+                   device=dev, preset=str(ckpt.get("config", {}).get("preset", "")), epoch=ckpt.get("epoch"),
+                   thermal=model_mapping(ckpt))
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, channels: Sequence[str] | None = None,

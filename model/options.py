@@ -16,10 +16,10 @@ from artuga.model.runs import TRAIN_ROOT
 
 #: The dataset folder `artuga fuse` writes by default, and what train/predict/eval read without --data.
 DEFAULT_DATA = Path("dataset")
-PRESETS = ("auto", "tiny", "paper")
+PRESETS = ("auto", "tiny", "paper", "tiny-vit")  # tiny-vit: Table IV's plain-ViT control (model/vit_plain.py)
 #: Default epochs per preset: the paper's 200; tiny is sized to train the 914-frame recipe
 #: (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
-DEFAULT_EPOCHS = {"paper": 200, "tiny": 8}
+DEFAULT_EPOCHS = {"paper": 200, "tiny": 8, "tiny-vit": 8}
 SPLIT_CHOICES = ("train", "val", "test", "all")
 
 

@@ -19,6 +19,7 @@ from artuga.core.errors import DataError, UsageError
 from artuga.core.io import atomic_path
 from artuga.datasets.fused import read_dataset_info
 from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels
+from artuga.fusion.thermal import ThermalMapping, check_same_mapping, dataset_mapping
 from artuga.model.data import load_images, select_split
 from artuga.model.inference import Detections, Detector, check_disable
 from artuga.model.options import PredictOptions
@@ -48,6 +49,7 @@ def predict_dataset(opts: PredictOptions, detector: Detector | None = None) -> p
     rows = select_split(labels, None if opts.split == "all" else opts.split)
     if len(rows) == 0:
         raise DataError(f"no images in split {opts.split!r}", data / LABELS)
+    check_same_mapping(det.thermal, dataset_mapping(info.extra, data / "dataset.yaml"), data / "dataset.yaml")
     disable = check_disable(opts.disable, det.channels or info.channels)
     names = [str(n) for n in rows["image"]]
     chunk = max(det.batch, CHUNK // det.batch * det.batch)
@@ -79,9 +81,11 @@ def predict_capture(opts: PredictOptions, size: int | None = None, fit: str | No
     layout = CaptureLayout(capture)
     calib = load_calibration(layout.calibration)
     defaults = FuseConfig()
-    config = FuseConfig(size=size or defaults.size, fit=fit or defaults.fit)
-    out.parent.mkdir(parents=True, exist_ok=True)
     det = load_detector(opts)
+    # fused the way the model's training data was (a model from before the modes: fixed)
+    thermal = det.thermal or ThermalMapping("fixed")
+    config = FuseConfig(size=size or defaults.size, fit=fit or defaults.fit, **thermal.fuse_options())
+    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".predict-fuse.", dir=out.parent) as tmp:
         fused = Path(tmp) / "fused"
         fuse_capture(capture, fused, config, workers=workers)

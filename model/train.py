@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from artuga.core.console import info, warn
 from artuga.core.errors import DataError, OutputError, UsageError
+from artuga.fusion.thermal import dataset_mapping
 from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint
 from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
@@ -39,7 +40,8 @@ from artuga.model.losses import BOX_LOSSES, detection_loss
 from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, TrainOptions
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
-from artuga.model.vital import ViTAL, ViTALConfig, count_parameters, preset_config
+from artuga.model.vit_plain import build_model
+from artuga.model.vital import ViTALConfig, count_parameters, preset_config
 from torch.utils.data import DataLoader, RandomSampler
 from torch.utils.data.distributed import DistributedSampler
 
@@ -117,6 +119,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     else:
         cfg = _resolve_config(opts, device)
         channels = list(info_.channels)
+    thermal = dataset_mapping(info_.extra, Path(data) / "dataset.yaml")  # predict/eval apply the same
     train_labels = labels[labels["split"] == "train"]
     val_labels = labels[labels["split"] == "val"].reset_index(drop=True)
     train_ds = FusedDataset(data, "train", cfg.input_size, channels, labels=train_labels, info=info_)
@@ -129,7 +132,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     ddp.barrier()
 
     torch.manual_seed(opts.seed)
-    model = ViTAL(cfg).to(device)
+    model = build_model(cfg).to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
                                   weight_decay=0.01)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="min", factor=0.1,
@@ -178,7 +181,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
 
     net = ddp.wrap(model)
     if ddp.main:
-        info(f"ViTAL preset {cfg.preset}: {count_parameters(model):,} parameters, input {cfg.input_size}, "
+        name = "ViTAL" if cfg.arch == "vital" else "plain ViT"
+        info(f"{name} preset {cfg.preset}: {count_parameters(model):,} parameters, input {cfg.input_size}, "
              f"{len(train_ds)} train / {len(val_ds)} val images, device {device}"
              + (f" x {ddp.world} processes" if ddp.enabled else "") + f", run {run}")
     w, h = info_.image_size
@@ -252,7 +256,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                      "model": model.state_dict(), "optimizer": optimizer.state_dict(),
                      "scheduler": scheduler.state_dict(), "scaler": scaler.state_dict() if use_amp else {},
                      "rng": rng_state(device), "best_val_loss": best_val, "bad_epochs": bad_epochs,
-                     "best_epoch": best_epoch, "history": history, "train": train_args}
+                     "best_epoch": best_epoch, "history": history, "train": train_args,
+                     "thermal": thermal.to_dict()}
             # last.pt is written last: it is what --resume continues from, so a run killed before
             # it redoes this epoch, and one killed after it has best.pt and results.csv up to date
             if improved:

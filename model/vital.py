@@ -34,7 +34,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     # CPU-friendly: trains the 914-frame recipe in minutes on 2 cores.
     "tiny": {"input_size": 96, "widths": (8, 16, 32), "embed_dim": 32, "depth": 2, "heads": 3,
              "ffn_dim": 192, "head_hidden": 64},
+    # Table IV's control: tiny's encoder and heads behind a patch embedding (model/vit_plain.py);
+    # one more encoder layer brings it to about tiny's parameter count.
+    "tiny-vit": {"input_size": 96, "widths": (8, 16, 32), "embed_dim": 32, "depth": 3, "heads": 3,
+                 "ffn_dim": 192, "head_hidden": 64, "arch": "vit"},
 }
+
+
+ARCHS = ("vital", "vit")
 
 
 @dataclass
@@ -54,6 +61,7 @@ class ViTALConfig:
     head_dropout: float = 0.2
     in_channels: int = 3
     extra: dict[str, Any] = field(default_factory=dict)
+    arch: str = "vital"           # "vital" (three conv stems) or "vit" (plain patch embedding, model/vit_plain.py)
 
     @property
     def d_model(self) -> int:
@@ -72,6 +80,8 @@ class ViTALConfig:
             raise ValueError(f"heads ({self.heads}) must divide d_model 3*e_d = {self.d_model}")
         if self.depth < 1:
             raise ValueError(f"depth must be >= 1, got {self.depth}")
+        if self.arch not in ARCHS:
+            raise ValueError(f"arch must be one of {', '.join(ARCHS)}, got {self.arch!r}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -186,10 +196,14 @@ class ViTAL(nn.Module):
         nn.init.trunc_normal_(self.pos_embed, std=0.02)
         nn.init.trunc_normal_(self.cls_token, std=0.02)
 
+    def embed(self, x: Tensor) -> Tensor:
+        """(N, 3, S, S) -> (N, (S/8)^2, 3 e_d) patch tokens: the three stems, concatenated."""
+        maps = torch.cat([stem(x[:, i:i + 1]) for i, stem in enumerate(self.stems)], dim=1)
+        return maps.flatten(2).transpose(1, 2)
+
     def tokens(self, x: Tensor) -> Tensor:
         """(N, 3, S, S) -> (N, (S/8)^2 + 1, 3 e_d) encoder input."""
-        maps = torch.cat([stem(x[:, i:i + 1]) for i, stem in enumerate(self.stems)], dim=1)
-        tok = maps.flatten(2).transpose(1, 2)
+        tok = self.embed(x)
         cls = self.cls_token.expand(tok.shape[0], -1, -1)
         return torch.cat((cls, tok), dim=1) + self.pos_embed
 

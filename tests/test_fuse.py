@@ -135,7 +135,7 @@ def test_fit_plane_recovers_ground() -> None:
 def test_thermal_registered_into_visual_camera(cli, capture: Path, tmp_path: Path, depth: str) -> None:
     out = tmp_path / "ds"
     code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--size", "200", "--thermal-depth", depth,
-                            "--json")
+                            "--thermal", "fixed", "--json")
     assert code == 0, err
     report = json.loads(stdout)
     assert report["fused"] == 3 and report["thermal_plane"]["lidar"] == 3
@@ -244,7 +244,8 @@ def test_bad_frames_skipped_with_warning_or_fatal_with_strict(cli, capture: Path
 def test_empty_cloud_gives_blank_lidar_channel_and_warning(cli, capture: Path, tmp_path: Path) -> None:
     write_pcd(capture / "lidar/000000.pcd", np.zeros((0, 3)), np.zeros(0))
     out = tmp_path / "ds"
-    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--size", "200", "--json")
+    code, stdout, err = cli("fuse", "--capture", capture, "--out", out, "--size", "200", "--thermal", "fixed",
+                            "--json")
     assert code == 0, err
     assert "000000" in err and "empty cloud" in err
     img = _read(out / "images/000000.png")

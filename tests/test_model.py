@@ -55,7 +55,7 @@ def test_tiny_preset_and_overrides():
         preset_config("tiny", input_size=100)
     with pytest.raises(ValueError, match="unknown preset"):
         preset_config("huge")
-    assert set(PRESETS) == {"paper", "tiny"}
+    assert set(PRESETS) == {"paper", "tiny", "tiny-vit"}
 
 
 def test_config_roundtrip_and_stems_are_independent():

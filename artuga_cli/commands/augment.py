@@ -44,8 +44,17 @@ def augment(
                                           "uniformly in A-B (e.g. -90--10, 10-90, -50-50); multiplicative."),
     fog: str | None = typer.Option(None, "--fog", metavar="A-B",
                                    help="Fog intensity in percent, drawn uniformly in A-B (e.g. 50-90)."),
+    brightness_p: str = typer.Option("1", "--brightness-p", metavar="P",
+                                     help="Share of the copies that get --brightness."),
+    fog_p: str = typer.Option("1", "--fog-p", metavar="P", help="Share of the copies that get --fog."),
+    activation: str | None = typer.Option(None, "--activation", metavar="SHARES",
+                                          help="Modality activation cases: each copy keeps one non-empty set of "
+                                          "sensors on, the others zeroed. 'default' (the measured shares), 'off', "
+                                          "or CASE=SHARE,... with CASE in L,T,V,LT,TV,LV,all (e.g. T=0.5,all=0.5). "
+                                          "Default: 'default', or 'off' when --drop is given."),
     drop: str | None = typer.Option(None, "--drop", metavar="MODALITIES",
-                                    help="Modalities that may be zeroed (comma list: visual,thermal,lidar)."),
+                                    help="Instead of the activation cases: modalities that may be zeroed "
+                                    "independently (comma list: visual,thermal,lidar)."),
     drop_p: str = typer.Option("0.2", "--drop-p", metavar="P",
                                  help="Probability of dropping each --drop modality in a copy."),
     lidar_encoding: str = typer.Option("auto", "--lidar-encoding",
@@ -59,6 +68,7 @@ def augment(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Augment a fused dataset: originals plus augmented copies of each training image."""
+    from artuga.augment.activation import parse_shares, shares_tuple
     from artuga.augment.compose import AugmentConfig
     from artuga.augment.fog import LIDAR_ENCODINGS
     from artuga.augment.ranges import parse_int, parse_modalities, parse_percent_range, parse_probability
@@ -74,6 +84,10 @@ def augment(
     bright_range = None if brightness is None else parse_percent_range(brightness, "--brightness", -100, 1000)
     fog_range = None if fog is None else parse_percent_range(fog, "--fog", 0, 100)
     drops = parse_modalities(drop, CHANNELS, "--drop")
+    p_bright, p_fog = parse_probability(brightness_p, "--brightness-p"), parse_probability(fog_p, "--fog-p")
+    if activation is not None and drops:
+        raise UsageError("--activation and --drop are two ways of training for sensor failure: give one")
+    shares = parse_shares(activation if activation is not None else ("off" if drops else "default"))
     if lidar_encoding not in (*LIDAR_ENCODINGS, "auto"):
         raise UsageError(f"--lidar-encoding must be one of {', '.join(LIDAR_ENCODINGS)}, auto "
                          f"(got {lidar_encoding!r})")
@@ -82,7 +96,9 @@ def augment(
     if preview is not None:
         check_output_file(preview)  # before the dataset is written, not after
     config = AugmentConfig(hflip=p_h, vflip=p_v, salt_pepper=p_sp, brightness=bright_range,
-                           fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding)
+                           fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding,
+                           activation=None if shares is None else shares_tuple(shares),
+                           brightness_p=p_bright, fog_p=p_fog)
 
     from artuga.augment.dataset import augment_dataset
 

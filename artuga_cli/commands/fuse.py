@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from artuga.core.console import emit_json, info, progress, warn
 from artuga.core.errors import UsageError
-from artuga.fusion.options import FIT_MODES, RENDER_MODES, THERMAL_DEPTHS, FuseConfig
+from artuga.fusion.options import FIT_MODES, RENDER_MODES, THERMAL_DEPTHS, THERMAL_MODES, FuseConfig
 from artuga.options import workers_option
 
 EXAMPLES = """
@@ -20,6 +20,8 @@ Examples:
   artuga fuse --capture capture --out dataset --size 160 --workers 2 --preview grid.png
 
   artuga fuse --capture capture --out dataset --fit crop --thermal-range 280-320 --thermal-depth lidar --strict
+
+  artuga fuse --capture capture --out dataset --thermal ambient --thermal-span=-5-25
 """
 
 
@@ -39,6 +41,34 @@ def _parse_range(text: str) -> tuple[float, float] | None:
     return lo, hi
 
 
+def _thermal_options(mode: str | None, range_text: str | None, span_text: str | None
+                     ) -> tuple[str, tuple[float, float] | None, tuple[float, float]]:
+    """(thermal_mode, thermal_range_k, thermal_span_k) from --thermal, --thermal-range, --thermal-span.
+
+    --thermal-range alone selects the fixed mode (auto: percentile), as before the modes
+    existed; without either, FuseConfig's default mode applies (docs/fusion.md#thermal).
+    """
+    from artuga.augment.ranges import parse_percent_range
+
+    if mode is not None and mode not in THERMAL_MODES:
+        raise UsageError(f"--thermal must be one of {', '.join(THERMAL_MODES)} (got {mode!r})")
+    range_k = FuseConfig.thermal_range_k if range_text is None else _parse_range(range_text)
+    if mode is None:
+        mode = FuseConfig.thermal_mode if range_text is None else ("fixed" if range_k else "percentile")
+    if range_text is not None and mode != ("fixed" if range_k else "percentile"):
+        raise UsageError(f"--thermal-range applies to --thermal fixed (got --thermal {mode})")
+    if mode == "percentile":
+        range_k = None
+    span = FuseConfig.thermal_span_k
+    if span_text is not None:
+        if mode != "ambient":
+            raise UsageError(f"--thermal-span applies to --thermal ambient (got --thermal {mode})")
+        span = parse_percent_range(span_text, "--thermal-span", -1000, 1000, unit="kelvin")
+        if span[0] >= span[1]:
+            raise UsageError(f"--thermal-span must be LO-HI kelvin with LO < HI (got {span_text!r})")
+    return mode, range_k, span
+
+
 def fuse(
     capture: Path = typer.Option(Path("capture"), "--capture", help="Raw capture folder (docs/formats.md#capture)."),
     out: Path = typer.Option(Path("dataset"), "--out",
@@ -46,8 +76,18 @@ def fuse(
     size: int = typer.Option(FuseConfig.size, "--size", min=16, max=4096, help="Output images are SIZE x SIZE."),
     workers: int | None = workers_option(),
     fit: str = typer.Option(FuseConfig.fit, "--fit", help="letterbox (pad, keep all), crop (fill) or stretch."),
-    thermal_range: str = typer.Option(_range_text(FuseConfig.thermal_range_k), "--thermal-range",
-                                      help="Kelvin mapped onto 0-255 (LO-HI), or auto (per frame 1-99 %)."),
+    thermal: str | None = typer.Option(None, "--thermal", metavar="MODE",
+                                       help=f"Thermal channel: ambient (the frame's median + --thermal-span), "
+                                       f"fixed (--thermal-range) or percentile (per frame 1-99 %). Default: "
+                                       f"{FuseConfig.thermal_mode}, or fixed when --thermal-range is given."),
+    thermal_range: str | None = typer.Option(None, "--thermal-range", metavar="LO-HI",
+                                             help=f"Fixed mode: kelvin mapped onto 0-255 (default "
+                                             f"{_range_text(FuseConfig.thermal_range_k)}); auto = --thermal "
+                                             "percentile."),
+    thermal_span: str | None = typer.Option(None, "--thermal-span", metavar="LO-HI",
+                                            help="Ambient mode: kelvin relative to the frame's median mapped onto "
+                                            f"0-255 (default {_range_text(FuseConfig.thermal_span_k)}; signed: "
+                                            "--thermal-span=-5-25)."),
     thermal_depth: str = typer.Option(FuseConfig.thermal_depth, "--thermal-depth",
                                       help="Scene depth for registering thermal: plane (ground plane from the "
                                       "LiDAR) or lidar (per-pixel LiDAR depth, plane elsewhere)."),
@@ -81,7 +121,8 @@ def fuse(
     from artuga.core.workers import resolve_workers
 
     workers = resolve_workers(workers)
-    config = FuseConfig(size=size, fit=fit, thermal_range_k=_parse_range(thermal_range),
+    mode, range_k, span = _thermal_options(thermal, thermal_range, thermal_span)
+    config = FuseConfig(size=size, fit=fit, thermal_mode=mode, thermal_range_k=range_k, thermal_span_k=span,
                         thermal_depth=thermal_depth, lidar_render=lidar_render, lidar_densify=lidar_densify,
                         lidar_max_range=max_range)
 

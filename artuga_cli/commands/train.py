@@ -51,7 +51,8 @@ def train(
         help="Fused dataset folder (docs/formats.md#dataset) with train and val splits. Default: ./dataset; "
         "with --resume the run's own dataset (another one is refused without --switch-data).",
     ),
-    preset: str = typer.Option(D.preset, "--preset", help="tiny, paper, or auto (paper on a GPU, tiny on CPU)."),
+    preset: str = typer.Option(D.preset, "--preset", help="tiny, paper, a plain-ViT control (tiny-vit), "
+                               "or auto (paper on a GPU, tiny on CPU); docs/model.md#presets."),
     epochs: int | None = typer.Option(
         D.epochs,
         "--epochs",
@@ -92,7 +93,7 @@ def train(
     from artuga.model.train import train as run_train
 
     if preset not in PRESETS:
-        raise UsageError(f"--preset must be tiny, paper or auto (got {preset!r})")
+        raise UsageError(f"--preset must be {', '.join(PRESETS)} (got {preset!r})")
     overrides = {
         "input_size": input_size,
         "widths": parse_widths(widths),

@@ -143,6 +143,7 @@ def evaluate_model(opts: ModelEvalOptions, settings: EvalSettings | None = None)
     from artuga.core.io import atomic_dir, write_text_atomic
     from artuga.datasets.labels import BOX_COLUMNS
     from artuga.datasets.predictions import write_predictions
+    from artuga.fusion.thermal import check_same_mapping, dataset_mapping
     from artuga.metrics.plots import write_curves
     from artuga.metrics.rows import altitude_rows, label_arrays, metrics_row, prepare
     from artuga.metrics.samples import SampleRow, plot_samples
@@ -175,6 +176,8 @@ def evaluate_model(opts: ModelEvalOptions, settings: EvalSettings | None = None)
     if opts.split is None and split == "all":
         info(f"{opts.data}: no test split, evaluating every image (--split all)")
     ev = load_split(opts.data, split)
+    where = ev.root / "dataset.yaml"
+    check_same_mapping(detector.thermal, dataset_mapping(ev.extra, where), where)  # fused as the model's data
     conditions, paper, title = plan(opts, disabled)
     truth = label_arrays(ev.labels)
 
