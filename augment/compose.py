@@ -98,20 +98,22 @@ def apply_op(name: str, image: np.ndarray, boxes: np.ndarray, rng: np.random.Gen
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    """What `artuga augment` applies to each copy (CLI defaults are the paper's)."""
+    """What `artuga augment` applies to each copy; the defaults are the CLI's (docs/augment.md)."""
 
     hflip: float = 0.5
     vflip: float = 0.5
     salt_pepper: float = 0.002
-    brightness: tuple[float, float] | None = None  # signed percent
-    fog: tuple[float, float] | None = None  # percent
+    # weather on a share of the copies (docs/augment.md#choosing-the-defaults): the paper's Table III
+    # conditions span bright/dark 10-90 % and fog 10-100 %
+    brightness: tuple[float, float] | None = (-90.0, 90.0)  # signed percent
+    fog: tuple[float, float] | None = (10.0, 100.0)  # percent
     drop: tuple[str, ...] = ()
     drop_p: float = 0.0
     lidar_encoding: str = "intensity"
     # modality activation cases (artuga.augment.activation): (case, share) per case, None = off
     activation: tuple[tuple[str, float], ...] | None = shares_tuple(DEFAULT_SHARES)
-    brightness_p: float = 1.0  # share of the copies that get a brightness change (when brightness is set)
-    fog_p: float = 1.0  # share of the copies that get fog (when fog is set)
+    brightness_p: float = 0.3  # share of the copies that get a brightness change (when brightness is set)
+    fog_p: float = 0.3  # share of the copies that get fog (when fog is set)
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,

@@ -54,7 +54,7 @@ def _ours_pipeline(which: str = "all"):
 
     if which == "all":
         return build_pipeline(AugmentConfig(hflip=0.5, vflip=0.5, salt_pepper=0.002, brightness=(-50, 50),
-                                            fog=(10, 90)))
+                                            fog=(10, 90), brightness_p=1.0, fog_p=1.0))
     step = {"hflip": Step("hflip"), "vflip": Step("vflip"),
             "brightness": Step("brightness", ranges={"percent": (-50.0, 50.0)}),
             "fog": Step("fog", ranges={"percent": (10.0, 90.0)}),

@@ -136,7 +136,8 @@ def test_a_disabled_channel_in_training_equals_eval_and_predict_disable(cli, dat
         off = tuple(m for m in CHANNELS if m not in on)
         out = tmp_path / f"aug_{key}"
         code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "1", "--hflip", "0",
-                              "--vflip", "0", "--salt-pepper", "0", "--activation", f"{key}=1")
+                              "--vflip", "0", "--salt-pepper", "0", "--brightness", "off", "--fog", "off",
+                              "--activation", f"{key}=1")
         assert code == 0, stderr
         train = FusedDataset(out, "train", config.input_size)
         copies = train.labels["source"].notna().to_numpy()
@@ -152,3 +153,21 @@ def test_a_disabled_channel_in_training_equals_eval_and_predict_disable(cli, dat
         disabled = predict_dataset(PredictOptions(model=ckpt, data=dataset, disable=off, device="cpu"), detector)
         np.testing.assert_allclose(on_copies[cols].to_numpy(), disabled.iloc[sources][cols].to_numpy(),
                                    rtol=0, atol=1e-5)
+
+
+def test_default_weather_is_on_a_share_of_the_copies_and_a_range_alone_on_every_copy(cli, dataset, tmp_path):
+    out = tmp_path / "aug"
+    code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "30")
+    assert code == 0, stderr
+    ops = read_labels(out / "labels.csv", out)["ops"].dropna()
+    fog = ops.str.contains("fog(", regex=False).mean()
+    bright = ops.str.contains("brightness(", regex=False).mean()
+    assert 0.2 < fog < 0.4 and 0.2 < bright < 0.4  # 0.3 each, drawn per copy
+    augment = yaml.safe_load((out / "dataset.yaml").read_text())["augment"]
+    assert augment["fog"] == [10.0, 100.0] and augment["fog_p"] == 0.3 and augment["brightness"] == [-90.0, 90.0]
+    for args, want in ((["--fog", "50-90"], 1.0), (["--fog", "50-90", "--fog-p", "0.5"], 0.5), (["--fog", "off"], 0.0)):
+        out = tmp_path / f"aug{len(args)}{want}"
+        code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "10", *args)
+        assert code == 0, stderr
+        share = read_labels(out / "labels.csv", out)["ops"].dropna().str.contains("fog(", regex=False).mean()
+        assert abs(share - want) < 0.2 and (share == want if want in (0.0, 1.0) else True), (args, share)

@@ -66,7 +66,7 @@ def test_writes_originals_and_copies_with_source_and_ops(cli, dataset, tmp_path)
 def test_flip_copies_are_np_flip_of_their_source_with_moved_boxes(cli, dataset, tmp_path):
     out = tmp_path / "aug"
     code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "4", "--salt-pepper", "0",
-                          "--activation", "off")
+                          "--activation", "off", "--brightness", "off", "--fog", "off")
     assert code == 0, stderr
     res = read_labels(out / "labels.csv", out)
     src = read_labels(dataset / "labels.csv", dataset).set_index("image")
@@ -93,7 +93,8 @@ def test_flip_copies_are_np_flip_of_their_source_with_moved_boxes(cli, dataset, 
 def test_brightness_and_fog_copies(cli, dataset, tmp_path):
     out = tmp_path / "aug"
     code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "2", "--hflip", "0",
-                          "--vflip", "0", "--salt-pepper", "0", "--brightness=-90--10", "--activation", "off")
+                          "--vflip", "0", "--salt-pepper", "0", "--brightness=-90--10", "--activation", "off",
+                          "--fog", "off")
     assert code == 0, stderr
     res = read_labels(out / "labels.csv", out)
     for _, row in res[res["source"].notna()].iterrows():
@@ -105,7 +106,8 @@ def test_brightness_and_fog_copies(cli, dataset, tmp_path):
         assert -90 <= pct <= -10
     out2 = tmp_path / "fog"
     code, _, stderr = cli("augment", "--data", dataset, "--out", out2, "--copies", "2", "--hflip", "0",
-                          "--vflip", "0", "--salt-pepper", "0", "--fog", "50-90", "--activation", "off")
+                          "--vflip", "0", "--salt-pepper", "0", "--fog", "50-90", "--activation", "off",
+                          "--brightness", "off")
     assert code == 0, stderr
     res = read_labels(out2 / "labels.csv", out2)
     src = read_labels(dataset / "labels.csv", dataset).set_index("image")

@@ -106,7 +106,7 @@ def test_negatives_stay_negative_through_every_op():
     neg = np.full((1, 4), np.nan)
     empty = np.zeros((0, 4))
     pipe = build_pipeline(AugmentConfig(hflip=1.0, vflip=1.0, salt_pepper=0.01, brightness=(-50, 50),
-                                        fog=(10, 90), drop=("lidar",), drop_p=1.0))
+                                        fog=(10, 90), drop=("lidar",), drop_p=1.0, brightness_p=1.0, fog_p=1.0))
     _, nb, ops = pipe(img, neg, np.random.default_rng(0))
     assert np.isnan(nb).all() and nb.shape == (1, 4)
     assert ops[:2] == ["hflip", "vflip"]
@@ -241,7 +241,7 @@ def test_pipeline_probabilities_and_determinism():
     img = _image(40, 40)
     b = _boxes(40, 40, 3)
     pipe = build_pipeline(AugmentConfig(hflip=0.5, vflip=0.5, salt_pepper=0.002, brightness=(-50, 50),
-                                        fog=(50, 90)))
+                                        fog=(50, 90), brightness_p=1.0, fog_p=1.0))
     x1, b1, o1 = pipe(img, b, np.random.default_rng([0, 3, 1]))
     x2, b2, o2 = pipe(img, b, np.random.default_rng([0, 3, 1]))
     np.testing.assert_array_equal(x1, x2)

@@ -13,13 +13,17 @@ EXAMPLES = """
 Without --data and --out it reads ./dataset and writes ./dataset_aug (--data with "_aug" \
 appended).
 
-Defaults are the paper's: hflip 0.5, vflip 0.5, salt-and-pepper 0.002, and enough copies \
-of each training image that the dataset grows 6890/914 = 7.54x; brightness, fog and dropout \
-only when asked for. Val and test images are copied unchanged.
+Defaults (docs/augment.md): the paper's hflip 0.5, vflip 0.5, salt-and-pepper 0.002 and enough \
+copies of each training image that the dataset grows 6890/914 = 7.54x; the paper's modality \
+activation cases (each copy keeps one non-empty set of sensors on); brightness -90..+90 % and \
+fog 10-100 % each on 30 % of the copies. --activation off --brightness off --fog off is the \
+paper's text alone. Val and test images are copied unchanged.
 
 Examples:
 
   artuga augment --data dataset --out dataset_aug --seed 0
+
+  artuga augment --data dataset --out aug --activation T=0.5,all=0.5 --fog off
 
   artuga augment --fog 50-90
 
@@ -27,6 +31,20 @@ Examples:
 
   artuga augment --data dataset --out aug --drop lidar,thermal --drop-p 0.2 --preview grid.png
 """
+
+
+def _weather(text: str | None, p_text: str | None, option: str, default: tuple[float, float] | None,
+             default_p: float, low: float, high: float) -> tuple[tuple[float, float] | None, float]:
+    """(range, share of the copies) of --brightness/--fog: a range given alone applies to every copy
+    (as before the shares existed), nothing given is AugmentConfig's default range and share."""
+    from artuga.augment.ranges import parse_percent_range, parse_probability
+
+    p = None if p_text is None else parse_probability(p_text, f"{option}-p")
+    if text is not None and text.strip().lower() == "off":
+        return None, default_p if p is None else p
+    if text is None:
+        return default, default_p if p is None else p
+    return parse_percent_range(text, option, low, high), 1.0 if p is None else p
 
 
 def augment(
@@ -39,14 +57,19 @@ def augment(
     vflip: str = typer.Option("0.5", "--vflip", metavar="P", help="Probability of a top-bottom flip."),
     salt_pepper: str = typer.Option("0.002", "--salt-pepper", metavar="P",
                                     help="Fraction of pixels set to 0/255, per channel (0 = off)."),
-    brightness: str | None = typer.Option(None, "--brightness", metavar="A-B",
+    brightness: str | None = typer.Option(None, "--brightness", metavar="A-B|off",
                                           help="Visual-channel brightness change in signed percent, drawn "
-                                          "uniformly in A-B (e.g. -90--10, 10-90, -50-50); multiplicative."),
-    fog: str | None = typer.Option(None, "--fog", metavar="A-B",
-                                   help="Fog intensity in percent, drawn uniformly in A-B (e.g. 50-90)."),
-    brightness_p: str = typer.Option("1", "--brightness-p", metavar="P",
-                                     help="Share of the copies that get --brightness."),
-    fog_p: str = typer.Option("1", "--fog-p", metavar="P", help="Share of the copies that get --fog."),
+                                          "uniformly in A-B (e.g. -90--10, 10-90, -50-50); multiplicative; "
+                                          "off. Default: the recipe's range on a share of the copies."),
+    fog: str | None = typer.Option(None, "--fog", metavar="A-B|off",
+                                   help="Fog intensity in percent, drawn uniformly in A-B (e.g. 50-90); off. "
+                                   "Default: the recipe's range on a share of the copies."),
+    brightness_p: str | None = typer.Option(None, "--brightness-p", metavar="P",
+                                            help="Share of the copies that get a brightness change (default: "
+                                            "the recipe's, or 1 with --brightness A-B)."),
+    fog_p: str | None = typer.Option(None, "--fog-p", metavar="P",
+                                     help="Share of the copies that get fog (default: the recipe's, or 1 "
+                                     "with --fog A-B)."),
     activation: str | None = typer.Option(None, "--activation", metavar="SHARES",
                                           help="Modality activation cases: each copy keeps one non-empty set of "
                                           "sensors on, the others zeroed. 'default' (the measured shares), 'off', "
@@ -69,9 +92,8 @@ def augment(
 ) -> None:
     """Augment a fused dataset: originals plus augmented copies of each training image."""
     from artuga.augment.activation import parse_shares, shares_tuple
-    from artuga.augment.compose import AugmentConfig
     from artuga.augment.fog import LIDAR_ENCODINGS
-    from artuga.augment.ranges import parse_int, parse_modalities, parse_percent_range, parse_probability
+    from artuga.augment.ranges import parse_int, parse_modalities, parse_probability
     from artuga.datasets.fused import CHANNELS
 
     p_h, p_v = parse_probability(hflip, "--hflip"), parse_probability(vflip, "--vflip")
@@ -81,10 +103,13 @@ def augment(
     from artuga.core.workers import resolve_workers
 
     n_workers, seed_ = resolve_workers(workers), seed
-    bright_range = None if brightness is None else parse_percent_range(brightness, "--brightness", -100, 1000)
-    fog_range = None if fog is None else parse_percent_range(fog, "--fog", 0, 100)
     drops = parse_modalities(drop, CHANNELS, "--drop")
-    p_bright, p_fog = parse_probability(brightness_p, "--brightness-p"), parse_probability(fog_p, "--fog-p")
+    from artuga.augment.compose import AugmentConfig
+
+    D = AugmentConfig  # the defaults
+    bright_range, p_bright = _weather(brightness, brightness_p, "--brightness", D.brightness, D.brightness_p,
+                                      -100, 1000)
+    fog_range, p_fog = _weather(fog, fog_p, "--fog", D.fog, D.fog_p, 0, 100)
     if activation is not None and drops:
         raise UsageError("--activation and --drop are two ways of training for sensor failure: give one")
     shares = parse_shares(activation if activation is not None else ("off" if drops else "default"))
