@@ -30,8 +30,8 @@ CASES: dict[str, tuple[str, ...]] = {
 
 #: ``artuga augment``'s default shares of the copies (docs/augment.md#activation-cases says
 #: how they were chosen). Thermal alone, the weakest sensor, gets the largest single share.
-DEFAULT_SHARES: dict[str, float] = {"L": 0.10, "T": 0.20, "V": 0.15, "LT": 0.10, "TV": 0.10, "LV": 0.10,
-                                    "all": 0.25}
+DEFAULT_SHARES: dict[str, float] = {"L": 0.05, "T": 0.25, "V": 0.15, "LT": 0.10, "TV": 0.10, "LV": 0.05,
+                                    "all": 0.30}
 
 _LETTERS = {"l": "lidar", "t": "thermal", "v": "visual"}
 

@@ -1,6 +1,8 @@
 # The paper's recipe on synthetic data: 914 frames, split 80/10/10, augmentation growing the
-# dataset about 7.5x (augment's default copies), `artuga train --preset tiny` with its
-# defaults, evaluated on a separately simulated held-out capture.
+# dataset about 7.5x with augment's defaults (flips, salt-and-pepper, the paper's modality
+# activation cases and weather on a share of the copies: docs/augment.md), `artuga train
+# --preset tiny` with its defaults, evaluated on a separately simulated held-out capture
+# (Tables II and III: ablation, weather).
 #   artuga pipeline configs/paper.yaml --out paper
 frames: 914
 test_frames: 200
