@@ -80,6 +80,49 @@ def evaluate(run: Path, heldout: Path, mode: str, threads: int | None) -> list[d
     return json.loads(cache.read_text())["rows"]
 
 
+def frame_facts(heldout: Path, capture: Path) -> Any:
+    """Per held-out positive: altitude, visible fraction, lighting, and whether its box shows any
+    heat above the frame (hottest box pixel - frame median of the thermal channel, grey levels)."""
+    import cv2
+    import numpy as np
+    import pandas as pd
+
+    labels = pd.read_csv(heldout / "labels.csv")
+    labels["frame"] = [Path(p).stem for p in labels["image"]]
+    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str})
+    frames = pd.read_csv(capture / "frames.csv", dtype={"frame": str})
+    pos = labels[labels["objectness"] == 1].merge(scene, on="frame").merge(frames, on="frame")
+    heat = []
+    for r in pos.itertuples():
+        t = cv2.imread(str(heldout / r.image), cv2.IMREAD_UNCHANGED)[..., 1].astype(float)
+        box = t[int(r.ymin):int(np.ceil(r.ymax)), int(r.xmin):int(np.ceil(r.xmax))]
+        heat.append(float(box.max() - np.median(t[t > 0])) if box.size and (t > 0).any() else 0.0)
+    pos["box_heat"] = heat
+    return pos.set_index("image")
+
+
+#: Thermal grey levels above the frame median below which a box shows no heat (ambient mode:
+#: 10 levels = 1.6 K; the heated elements are 15-45 K above the air).
+NO_HEAT_LEVELS = 10
+
+
+def misses(run: Path, mode: str, facts: Any) -> dict[str, dict[str, int]]:
+    """Per row: positives scored below 0.5, split by what the frame shows (from eval's predictions)."""
+    import pandas as pd
+
+    out = {}
+    for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
+        pred = pd.read_csv(csv).set_index("image")
+        miss = facts[pred.reindex(facts.index)["score"].to_numpy() < 0.5]
+        out[csv.stem] = {"missed": len(miss), "of": len(facts),
+                         "visible_under_half": int((miss["visible_fraction"] < 0.5).sum()),
+                         "below_3m": int((miss["altitude_m"] < 3).sum()),
+                         "above_7m": int((miss["altitude_m"] > 7).sum()),
+                         "night": int((miss["lighting"] == "night").sum()),
+                         "box_without_heat": int((miss["box_heat"] < NO_HEAT_LEVELS).sum())}
+    return out
+
+
 def summarize(per_seed: list[list[dict[str, Any]]], paper: list[dict[str, Any]] | None) -> list[dict[str, Any]]:
     """Per condition: mean and min over seeds of KEYS, the paper's values, and pass flags."""
     rows = []
@@ -164,6 +207,8 @@ def main() -> None:
     if not (w / "heldout" / "labels.csv").is_file():
         artuga("fuse", "--capture", w / "heldout_capture", "--out", w / "heldout", "--workers", a.workers,
                "--overwrite")
+    facts = frame_facts(w / "heldout", w / "heldout_capture")
+    missed: dict[str, Any] = {}
     per_seed: dict[str, dict[str, list[list[dict[str, Any]]]]] = {"vital": {"ablation": [], "weather": []},
                                                                   "vit": {"ablation": [], "weather": []}}
     training: dict[str, list[dict[str, Any]]] = {"vital": [], "vit": []}
@@ -183,6 +228,8 @@ def main() -> None:
                   flush=True)
             for mode in ("ablation", "weather"):
                 per_seed[key][mode].append(evaluate(run, w / "heldout", mode, a.threads))
+                if key == "vital":
+                    missed.setdefault(f"s{s}", {}).update(misses(run, mode, facts))
     from artuga.metrics.paper import PAPER_TABLE_II, PAPER_TABLE_III
 
     table2 = summarize(per_seed["vital"]["ablation"], PAPER_TABLE_II)
@@ -202,6 +249,12 @@ def main() -> None:
         "all_rows_reach_paper_ap50": all(r.get("ap50_min_reaches_paper", True) for r in table2 + table3),
         "all_rows_tpr_at_least_0.98": all(r.get("tpr_min_at_least_0.98", True) for r in table2 + table3),
         "all_row_ap50_min": next(r["ap50_min"] for r in table2 if r["condition"] == "All"),
+        "heldout_positives": {"n": len(facts), "visible_under_half": int((facts["visible_fraction"] < 0.5).sum()),
+                              "below_3m": int((facts["altitude_m"] < 3).sum()),
+                              "above_7m": int((facts["altitude_m"] > 7).sum()),
+                              "night": int((facts["lighting"] == "night").sum()),
+                              "box_without_heat": int((facts["box_heat"] < NO_HEAT_LEVELS).sum())},
+        "missed_positives": missed,
     }
     md = [markdown(table2, "Modality failure (paper Table II), the row names the modalities left on"),
           markdown(table3, "Weather (paper Table III)")]
