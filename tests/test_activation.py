@@ -17,7 +17,7 @@ import yaml
 from artuga.augment.activation import CASES, DEFAULT_SHARES, case_counts, parse_shares, plan_cases
 from artuga.augment.demo import make_demo_dataset
 from artuga.core.errors import UsageError
-from artuga.datasets.fused import read_labels
+from artuga.datasets.labels import read_labels
 
 CHANNELS = ("visual", "thermal", "lidar")
 
