@@ -1,6 +1,6 @@
 """The paper's Tables II, III and IV regenerated from scratch on synthetic data, over several training seeds.
 
-    python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--threads N] [--quick]
+    python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--control-seeds 0] [--threads N] [--quick]
 
 Every option of every command is left at its default (the issue 10 measurement):
 
@@ -187,10 +187,13 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads for train/eval (default: torch's)")
     ap.add_argument("--workers", type=int, default=2, help="synth/fuse/augment worker processes (speed only)")
     ap.add_argument("--no-table4", action="store_true", help="skip the plain-ViT control and the latencies")
+    ap.add_argument("--control-seeds", default=None,
+                    help="training seeds of the plain-ViT control (default: --seeds; fewer saves time)")
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
+    control_seeds = seeds if a.control_seeds is None else [int(s) for s in a.control_seeds.split(",")]
     frames, heldout_frames, epochs, copies = a.frames, a.heldout, None, []
     if a.quick:
         frames, heldout_frames, epochs, copies, seeds = 80, 30, 1, ["--copies", "1"], seeds[:1]
@@ -219,6 +222,8 @@ def main() -> None:
             artuga("augment", "--data", w / "dataset", "--out", aug, "--seed", s, "--workers", a.workers,
                    "--overwrite", *copies)
         for key, preset in models:
+            if key == "vit" and s not in control_seeds:
+                continue
             run = w / f"run_{key}_s{s}"
             stats = train(w, aug, run, s, preset, a.threads, epochs)
             hist = (run / "results.csv").read_text().strip().splitlines()
@@ -238,7 +243,8 @@ def main() -> None:
         "what": "paper Tables II-IV on synthetic data, every option at its default",
         "captures": {"train": {"frames": frames, "seed": TRAIN_CAPTURE_SEED},
                      "heldout": {"frames": heldout_frames, "seed": HELDOUT_SEED}},
-        "seeds": seeds, "quick": a.quick, "threads": a.threads,
+        "seeds": seeds, "control_seeds": [] if a.no_table4 else [s for s in seeds if s in control_seeds],
+        "quick": a.quick, "threads": a.threads,
         "defaults": {"fuse": _yaml(w / "dataset" / "dataset.yaml").get("fuse"),
                      "augment": _yaml(w / f"augmented_s{seeds[0]}" / "dataset.yaml").get("augment"),
                      "train": _train_args(w / f"run_vital_s{seeds[0]}" / "best.pt")},
@@ -260,7 +266,7 @@ def main() -> None:
           markdown(table3, "Weather (paper Table III)")]
     if not a.no_table4:
         t4 = {"vital": _all_row(per_seed["vital"]["ablation"]), "vit": _all_row(per_seed["vit"]["ablation"]),
-              "training_vit": training["vit"]}
+              "training_vit": training["vit"], "vital_seeds": seeds, "vit_seeds": result["control_seeds"]}
         if not a.quick:
             size = result["defaults"]["train"].get("input_size")
             t4["latency"] = [latency(result["defaults"]["train"]["preset"], size, a.latency_runs),
@@ -308,8 +314,9 @@ PAPER_TABLE_IV = [  # F1, AP50, AP50:95, time (ms, Jetson AGX Orin), parameters
 
 def _table4_md(t4: dict[str, Any]) -> str:
     lat = t4.get("latency", [])
-    lines = ["**Table IV on synthetic data**: held-out, all modalities on, mean (min) over the seeds; "
-             "parameters and batch-1 eager latency on this CPU with random weights", "",
+    lines = [f"**Table IV on synthetic data**: held-out, all modalities on, mean (min) over the seeds (ViTAL "
+             f"{t4.get('vital_seeds')}, plain ViT {t4.get('vit_seeds')}); parameters and batch-1"
+             " eager latency on this CPU with random weights", "",
              "| Model | F1-Score | AP50 | AP50:95 | parameters | latency (ms) |", "|:---|---:|---:|---:|---:|---:|"]
     for key, label, i in (("vital", "ViTAL", 0), ("vit", "plain ViT, patch 8 (`tiny-vit`)", 1)):
         r = t4[key]
