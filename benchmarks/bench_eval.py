@@ -36,6 +36,10 @@ import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
+TESTS = ROOT / "tests"
+sys.path.insert(0, str(TESTS))
+from coco_oracle import to_coco  # noqa: E402  (the documented conversion, shared with the tests)
+
 RESULTS = ROOT / "benchmarks" / "results" / "eval.json"
 _CPU: list[float] = []  # CPU seconds (user + sys) of each timed child, in call order
 
@@ -45,19 +49,10 @@ import pandas as pd
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-labels = pd.read_csv(sys.argv[1], dtype={"image": str})
-preds = pd.read_csv(sys.argv[2], dtype={"image": str})
-names = list(pd.unique(labels["image"]))
-ids = {n: i + 1 for i, n in enumerate(names)}
-anns = []
-for r in labels.itertuples():
-    if r.objectness == 1:
-        w, h = r.xmax - r.xmin, r.ymax - r.ymin
-        anns.append({"id": len(anns) + 1, "image_id": ids[r.image], "category_id": 1,
-                     "bbox": [r.xmin, r.ymin, w, h], "area": w * h, "iscrowd": 0})
-gt = {"images": [{"id": i} for i in ids.values()], "categories": [{"id": 1}], "annotations": anns}
-dts = [{"image_id": ids[r.image], "category_id": 1, "score": r.score,
-        "bbox": [r.xmin, r.ymin, r.xmax - r.xmin, r.ymax - r.ymin]} for r in preds.itertuples()]
+sys.path.insert(0, sys.argv[3])  # tests/: the documented conversion, shared with the tests
+from coco_oracle import to_coco
+
+gt, dts = to_coco(pd.read_csv(sys.argv[1], dtype={"image": str}), pd.read_csv(sys.argv[2], dtype={"image": str}))
 with contextlib.redirect_stdout(io.StringIO()):
     coco = COCO()
     coco.dataset = gt
@@ -90,18 +85,7 @@ print(json.dumps(dict(zip(keys, map(float, ev.stats)))))
 
 def write_coco(folder: Path, lp: Path, pp: Path) -> tuple[Path, Path]:
     """The documented conversion (images 1.. in labels order, area = w*h) as gt.json / dt.json."""
-    labels = pd.read_csv(lp, dtype={"image": str})
-    preds = pd.read_csv(pp, dtype={"image": str})
-    ids = {n: i + 1 for i, n in enumerate(pd.unique(labels["image"]))}
-    anns = []
-    for r in labels.itertuples():
-        if r.objectness == 1:
-            w, h = r.xmax - r.xmin, r.ymax - r.ymin
-            anns.append({"id": len(anns) + 1, "image_id": ids[r.image], "category_id": 1,
-                         "bbox": [r.xmin, r.ymin, w, h], "area": w * h, "iscrowd": 0})
-    gt = {"images": [{"id": i} for i in ids.values()], "categories": [{"id": 1}], "annotations": anns}
-    dts = [{"image_id": ids[r.image], "category_id": 1, "score": r.score,
-            "bbox": [r.xmin, r.ymin, r.xmax - r.xmin, r.ymax - r.ymin]} for r in preds.itertuples()]
+    gt, dts = to_coco(pd.read_csv(lp, dtype={"image": str}), pd.read_csv(pp, dtype={"image": str}))
     (folder / "gt.json").write_text(json.dumps(gt))
     (folder / "dt.json").write_text(json.dumps(dts))
     return folder / "gt.json", folder / "dt.json"
@@ -163,7 +147,7 @@ def main() -> None:
         script.write_text(PYCOCO_SCRIPT)
         ours_cmd = [sys.executable, "-m", "artuga", "eval", "--labels", str(lp), "--predictions", str(pp),
                     "--json"]
-        ref_cmd = [sys.executable, str(script), str(lp), str(pp)]
+        ref_cmd = [sys.executable, str(script), str(lp), str(pp), str(TESTS)]
         gp, dp = write_coco(folder, lp, pp)
         json_script = folder / "pycoco_json.py"
         json_script.write_text(PYCOCO_JSON_SCRIPT)

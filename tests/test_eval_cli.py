@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from coco_oracle import published_fixture
 
 LABELS = """image,xmin,ymin,xmax,ymax,objectness,split
 images/000000.png,0,0,10,10,1,test
@@ -105,19 +106,12 @@ def test_altitude_breakdown(cli, files, tmp_path):
 
 @pytest.mark.parametrize("case", ["val2014_100", "small"])
 def test_coco_fixtures_via_cli(cli, test_data, case):
-    root = test_data / "coco" / case
-    expected = json.loads((root / "expected_stats.json").read_text())
-    if case == "small":
-        gt, dt, want = root / "gt.json", root / "dt.json", expected["expected"]["bbox"]
-    else:
-        gt = root / "instances_val2014_100.json"
-        dt = root / "instances_val2014_fakebbox100_results.json"
-        want = expected["expected_bbox"]
+    gt, dt, want, order = published_fixture(test_data, case)
     code, out, err = cli("eval", "--coco-gt", gt, "--coco-dt", dt, "--json")
     assert code == 0, err
     stats = json.loads(out)
-    assert list(stats) == expected["stats_order"]
-    np.testing.assert_allclose([stats[k] for k in expected["stats_order"]], want, rtol=0, atol=1e-10)
+    assert list(stats) == order
+    np.testing.assert_allclose([stats[k] for k in order], want, rtol=0, atol=1e-10)
     code, out, err = cli("eval", "--coco-gt", gt, "--coco-dt", dt)
     assert code == 0 and out == "" and "AR100" in err
 

@@ -14,6 +14,7 @@ from artuga.core.errors import DataError
 from artuga.metrics import evaluate
 from artuga.metrics.coco import STAT_KEYS
 from artuga.metrics.coco_files import evaluate_coco_files, load_coco_dt, load_coco_gt
+from coco_oracle import published_fixture, to_coco
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -38,22 +39,6 @@ def pycoco_stats(gt: dict, dts: list[dict]) -> np.ndarray:
         ev.accumulate()
         ev.summarize()
     return np.asarray(ev.stats)
-
-
-def to_coco(labels: pd.DataFrame, preds: pd.DataFrame) -> tuple[dict, list[dict]]:
-    """The documented conversion: images numbered in labels order, area = w*h, predictions in row order."""
-    names = list(pd.unique(labels["image"]))
-    ids = {n: i + 1 for i, n in enumerate(names)}
-    anns = []
-    for r in labels.itertuples():
-        if r.objectness == 1:
-            w, h = r.xmax - r.xmin, r.ymax - r.ymin
-            anns.append({"id": len(anns) + 1, "image_id": ids[r.image], "category_id": 1,
-                         "bbox": [r.xmin, r.ymin, w, h], "area": w * h, "iscrowd": 0})
-    gt = {"images": [{"id": i} for i in ids.values()], "categories": [{"id": 1}], "annotations": anns}
-    dts = [{"image_id": ids[r.image], "category_id": 1, "score": r.score,
-            "bbox": [r.xmin, r.ymin, r.xmax - r.xmin, r.ymax - r.ymin]} for r in preds.itertuples()]
-    return gt, dts
 
 
 def random_case(rng: np.random.Generator, n_images: int, max_preds: int, grid: bool) -> tuple[pd.DataFrame,
@@ -157,16 +142,9 @@ def test_full_cocoeval_equals_pycocotools(seed, tmp_path):
 
 @pytest.mark.parametrize("case", ["val2014_100", "small"])
 def test_published_fixtures(test_data, case):
-    root = test_data / "coco" / case
-    expected = json.loads((root / "expected_stats.json").read_text())
-    if case == "small":
-        gt, dt, want = root / "gt.json", root / "dt.json", expected["expected"]["bbox"]
-    else:
-        gt = root / "instances_val2014_100.json"
-        dt = root / "instances_val2014_fakebbox100_results.json"
-        want = expected["expected_bbox"]
+    gt, dt, want, order = published_fixture(test_data, case)
     stats = evaluate_coco_files(gt, dt)
-    assert list(stats) == STAT_KEYS == expected["stats_order"]
+    assert list(stats) == STAT_KEYS == order
     np.testing.assert_allclose(list(stats.values()), want, rtol=0, atol=1e-10)
 
 
