@@ -38,6 +38,7 @@ The COCO JSON files are read by artuga.metrics.coco_files.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from artuga.metrics.coco_match import greedy_match
@@ -257,20 +258,11 @@ def ap_from_precision(prec: np.ndarray) -> tuple[float, float]:
     return float(np.mean(ap50)), float(np.mean(allp))
 
 
-def single_class_ap(
-    gt_image: np.ndarray,
-    gt_xywh: np.ndarray,
-    dt_image: np.ndarray,
-    dt_xywh: np.ndarray,
-    dt_score: np.ndarray,
-    n_images: int,
-    max_det: int = 100,
-) -> tuple[float, float]:
+def single_class_ap(*args: Any, **kwargs: Any) -> tuple[float, float]:
     """(AP50, AP50:95) for one category, area 'all', ``maxDets = max_det``.
 
-    Shapes as :func:`single_class_precision`. Equals pycocotools' ``stats[1]`` and
+    Arguments and shapes as :func:`single_class_precision`. Equals pycocotools' ``stats[1]`` and
     ``stats[0]`` for the same boxes with image ids numbered in index order and
     detections in row order. -1 when there is no ground truth (as COCO).
     """
-    return ap_from_precision(single_class_precision(gt_image, gt_xywh, dt_image, dt_xywh, dt_score, n_images,
-                                                    max_det))
+    return ap_from_precision(single_class_precision(*args, **kwargs))
