@@ -196,7 +196,8 @@ def _run(tasks: list[_Task], root: str, pipeline: Pipeline, seed: int, workers: 
     size = max(1, min(32, len(tasks) // (workers * 4) or 1))
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     results: list[list[tuple[str, list[float], str]]] = []
-    with worker_pool(min(workers, available_cores(), len(chunks))) as pool:
+    # spawned (a forked worker can inherit a lock another thread held) with one BLAS thread each
+    with worker_pool(min(workers, available_cores(), len(chunks)), start_method="spawn", single_threaded=True) as pool:
         jobs = pool.map(_process_chunk, [(c, root, pipeline, seed) for c in chunks])
         for chunk_result in bar(jobs, len(chunks)):
             results.extend(chunk_result)

@@ -121,7 +121,6 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
     interrupted; what they were writing is removed then.
     """
     import contextlib
-    import multiprocessing
 
     from artuga.core.workers import worker_pool
 
@@ -132,9 +131,10 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
             _init_worker(calib, str(root), str(out), config)
             stream: Any = map(_work, jobs)
         else:
-            method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+            # spawned, not forked: a fork copies the locks other threads of this process hold (torch,
+            # BLAS, a pytest session's), and a worker forked while one is held waits forever
             pool = stack.enter_context(worker_pool(workers, _init_worker, (calib, str(root), str(out), config),
-                                                   method))
+                                                   "spawn", single_threaded=True))
             stream = pool.map(_work, jobs, chunksize=4)
         for result in (progress(stream, len(jobs)) if progress else stream):
             results.append(result)
