@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from machine import machine_info  # noqa: E402
 
 
 def artuga(*args: str) -> subprocess.CompletedProcess:
@@ -48,8 +50,7 @@ def main() -> None:
                 sys.exit(f"synth failed: {r.stderr.strip()}")
         frames = sum(1 for _ in (capture / "visual").glob("*.png"))
         results = {"capture": str(capture), "frames": frames, "size": 160, "runs": {},
-                   "cpu_count": os.cpu_count(), "python": platform.python_version(),
-                   "note": "shared machine under load from other agents; rerun for clean figures"}
+                   "cpu_count": os.cpu_count(), "python": platform.python_version(), "machine": machine_info()}
         for w in (int(v) for v in args.workers.split(",")):
             times = []
             for k in range(args.repeat):
