@@ -4,7 +4,7 @@ Every op is a pure function ``op(image, boxes, rng, **params) -> (image, boxes, 
 on a uint8 ``(H, W, 3)`` image whose channel i is modality i (dataset.yaml ``channels``) and
 float xyxy boxes ``(N, 4)`` in continuous pixel coordinates.
 
-Owns the transforms (flips, brightness, fog, salt-and-pepper, modality dropout), the named
+Owns the transforms (flips, zoom, brightness, fog, salt-and-pepper, modality dropout), the named
 weather conditions of the paper's Table III and `artuga augment` on a dataset folder. May
 import numpy, cv2, artuga.core and artuga.datasets (the dataset format, the channel list and
 its zero rule for a switched-off modality); never torch, artuga.model or the command layer.
@@ -21,7 +21,7 @@ from artuga.augment.conditions import (
 )
 from artuga.augment.dropout import drop_modalities, random_drop
 from artuga.augment.fog import fog, smooth_noise
-from artuga.augment.geometric import flip_boxes, hflip, vflip
+from artuga.augment.geometric import flip_boxes, hflip, vflip, zoom, zoom_boxes
 from artuga.augment.noise import salt_pepper
 from artuga.augment.photometric import brightness
 
@@ -29,4 +29,5 @@ __all__ = [
     "CHANNELS", "CONDITIONS", "OPS", "WEATHER_CONDITIONS", "AugmentConfig", "Pipeline", "Step",
     "apply_condition", "apply_op", "brightness", "build_pipeline", "condition_label", "condition_pipeline",
     "drop_modalities", "flip_boxes", "fog", "hflip", "random_drop", "salt_pepper", "smooth_noise", "vflip",
+    "zoom", "zoom_boxes",
 ]

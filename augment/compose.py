@@ -1,6 +1,6 @@
 """A configured pipeline of transforms applied with probabilities.
 
-Order (fixed, by what each op models): geometry first (hflip, vflip), then
+Order (fixed, by what each op models): geometry first (hflip, vflip, zoom), then
 the scene and the atmosphere (brightness, fog), then the sensors (salt-and-
 pepper dead/saturated pixels), then sensor failure (modality dropout, which
 leaves a dead channel at exactly zero, with no noise on it).
@@ -17,7 +17,7 @@ from artuga.augment.activation import DEFAULT_SHARES, shares_tuple
 from artuga.augment.channels import CHANNELS
 from artuga.augment.dropout import drop_modalities, random_drop
 from artuga.augment.fog import fog
-from artuga.augment.geometric import hflip, vflip
+from artuga.augment.geometric import hflip, vflip, zoom
 from artuga.augment.noise import salt_pepper
 from artuga.augment.photometric import brightness
 
@@ -28,6 +28,7 @@ OpFn = Callable[..., OpResult]
 OPS: dict[str, tuple[OpFn, bool]] = {
     "hflip": (hflip, False),
     "vflip": (vflip, False),
+    "zoom": (zoom, False),
     "salt_pepper": (salt_pepper, False),
     "brightness": (brightness, True),
     "fog": (fog, True),
@@ -114,6 +115,8 @@ class AugmentConfig:
     activation: tuple[tuple[str, float], ...] | None = shares_tuple(DEFAULT_SHARES)
     brightness_p: float = 0.3  # share of the copies that get a brightness change (when brightness is set)
     fog_p: float = 0.3  # share of the copies that get fog (when fog is set)
+    zoom: tuple[float, float] | None = None  # magnification range (>= 1), as if flown lower
+    zoom_p: float = 0.3  # share of the copies that are zoomed (when zoom is set)
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
@@ -128,6 +131,8 @@ class AugmentConfig:
             d["fog_p"] = self.fog_p
         if self.activation is not None:
             d["activation"] = dict(self.activation)
+        if self.zoom is not None:
+            d["zoom"], d["zoom_p"] = list(self.zoom), self.zoom_p
         return d
 
 
@@ -138,6 +143,8 @@ def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) ->
         steps.append(Step("hflip", config.hflip))
     if config.vflip > 0:
         steps.append(Step("vflip", config.vflip))
+    if config.zoom is not None and config.zoom_p > 0:
+        steps.append(Step("zoom", config.zoom_p, ranges={"factor": config.zoom}))
     if config.brightness is not None:
         steps.append(Step("brightness", config.brightness_p, ranges={"percent": config.brightness}))
     if config.fog is not None:

@@ -220,6 +220,8 @@ def _labels_frame(df: pd.DataFrame, rels: list[str],
             copy = dict(orig)
             copy.update({"image": name, "xmin": box[0], "ymin": box[1], "xmax": box[2], "ymax": box[3],
                          "split": "train", "source": rels[i], "ops": ops})
+            if not np.isfinite(box).all():  # a negative, or a zoom that left too little of the marker
+                copy["objectness"] = 0
             records.append(copy)
     return pd.DataFrame.from_records(records, columns=cols)
 

@@ -1,4 +1,4 @@
-"""Flips that move boxes exactly.
+"""Flips and zoom that move boxes exactly.
 
 Boxes are float xyxy pixels in continuous coordinates: a pixel column ``c``
 covers ``[c, c+1)``, so mirroring an image of width ``W`` maps ``x`` to
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from artuga.geometry.marker import POSITIVE_MIN_FRACTION
 
 
 def flip_boxes(boxes: np.ndarray, size: int, axis: int) -> np.ndarray:
@@ -41,3 +42,54 @@ def vflip(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator | None 
           ) -> tuple[np.ndarray, np.ndarray, str]:
     """Mirror top-bottom. image ``(H, W, C)`` uint8, boxes ``(N, 4)``; ``rng`` unused."""
     return cv2.flip(image, 0).reshape(image.shape), flip_boxes(boxes, image.shape[0], 0), "vflip"
+
+
+def zoom_boxes(boxes: np.ndarray, x0: float, y0: float, scale: float, size: tuple[int, int]) -> np.ndarray:
+    """Boxes ``(N, 4)`` xyxy after cropping the window at ``(x0, y0)`` of ``scale`` times the image
+    ``size`` (W, H) and resizing it back to ``size``.
+
+    A box is clipped to the new image; one that keeps less than POSITIVE_MIN_FRACTION of its area
+    and covers less than that share of the image becomes a negative (NaN row): the labelling rule
+    of a capture (artuga.geometry.marker), with the box's area standing in for the pad's.
+    """
+    w, h = size
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    out = (b - [x0, y0, x0, y0]) / scale
+    clipped = np.clip(out, 0.0, [w, h, w, h])
+    full = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
+    kept = np.clip(clipped[:, 2] - clipped[:, 0], 0, None) * np.clip(clipped[:, 3] - clipped[:, 1], 0, None)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        seen = (kept >= POSITIVE_MIN_FRACTION * full) | (kept >= POSITIVE_MIN_FRACTION * w * h)
+    clipped[~(seen & (kept > 0))] = np.nan
+    return clipped
+
+
+def zoom(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator, factor: float = 1.0
+         ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Magnify by ``factor`` >= 1, as if the rig flew lower: a window of 1/factor of each side,
+    resized back to the image size (bilinear). The window's position is uniform among those that
+    hold the first box's centre (anywhere in the image for a negative).
+
+    image ``(H, W, C)`` uint8, boxes ``(N, 4)``; boxes follow :func:`zoom_boxes`.
+    """
+    if not factor >= 1.0:
+        raise ValueError(f"zoom factor must be >= 1, got {factor}")
+    h, w = image.shape[:2]
+    scale = 1.0 / factor
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    cx, cy = ((b[0, 0] + b[0, 2]) / 2, (b[0, 1] + b[0, 3]) / 2) if len(b) and np.isfinite(b[0]).all() else (None, None)
+    x0 = _window_start(rng, w, w * scale, cx)
+    y0 = _window_start(rng, h, h * scale, cy)
+    m = np.array([[factor, 0.0, -x0 * factor], [0.0, factor, -y0 * factor]])
+    # pixel centres: output pixel u samples input x0 + (u + 0.5) * scale - 0.5
+    m[:, 2] += 0.5 * (factor - 1.0)
+    out = cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(image.shape), zoom_boxes(boxes, x0, y0, scale, (w, h)), f"zoom x{factor:.2f}"
+
+
+def _window_start(rng: np.random.Generator, side: float, window: float, centre: float | None) -> float:
+    """Uniform start of a ``window`` in ``[0, side]`` that holds ``centre`` (anywhere when None)."""
+    lo, hi = 0.0, side - window
+    if centre is not None:
+        lo, hi = max(lo, centre - window), min(hi, centre)
+    return float(rng.uniform(lo, hi)) if hi > lo else lo

@@ -12,7 +12,7 @@ _RANGE = re.compile(rf"^\s*({_NUMBER})\s*(?:-\s*({_NUMBER})\s*)?$")
 
 
 def parse_percent_range(text: str, option: str, low: float, high: float,
-                        unit: str = "percent") -> tuple[float, float]:
+                        unit: str = "percent", example: str = "50-90") -> tuple[float, float]:
     """Parse ``'A-B'`` (or a single ``'A'``) in percent (or ``unit``) into ``(A, B)``.
 
     Signed values are allowed (``'-90--10'``, ``'-50-50'``). Raises UsageError
@@ -21,7 +21,7 @@ def parse_percent_range(text: str, option: str, low: float, high: float,
     """
     m = _RANGE.match(str(text))
     if m is None:
-        raise UsageError(f"{option} must be a range A-B in {unit}, e.g. 50-90 (got {text!r})")
+        raise UsageError(f"{option} must be a range A-B in {unit}, e.g. {example} (got {text!r})")
     a = float(m.group(1))
     b = float(m.group(2)) if m.group(2) is not None else a
     if a > b:

@@ -119,6 +119,31 @@ def test_brightness_and_fog_copies(cli, dataset, tmp_path):
                                       src.loc[row["source"], BOX].to_numpy(dtype=float))
 
 
+def test_zoom_copies_are_magnified_crops_and_a_lost_marker_is_a_negative(cli, dataset, tmp_path):
+    out = tmp_path / "zoom"
+    code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "6", "--hflip", "0",
+                          "--vflip", "0", "--salt-pepper", "0", "--activation", "off", "--brightness", "off",
+                          "--fog", "off", "--zoom", "3-4")
+    assert code == 0, stderr
+    res = read_labels(out / "labels.csv", out)  # the reader's checks: a positive has a finite box
+    copies = res[res["source"].notna()]
+    assert copies["ops"].str.fullmatch(r"zoom x[34]\.\d\d").all()
+    boxes = copies[BOX].to_numpy(dtype=float)
+    assert ((copies["objectness"] == 1) == np.isfinite(boxes).all(axis=1)).all()
+    src = read_labels(dataset / "labels.csv", dataset).set_index("image")
+    pos = copies[copies["objectness"] == 1]
+    assert len(pos) > 0
+    grown = (pos["xmax"] - pos["xmin"]).to_numpy() / (src.loc[pos["source"], "xmax"]
+                                                       - src.loc[pos["source"], "xmin"]).to_numpy()
+    uncut = (pos[BOX].to_numpy() > 0).all(axis=1) & (pos[BOX].to_numpy() < 64).all(axis=1)
+    assert uncut.any() and ((grown[uncut] >= 2.99) & (grown[uncut] <= 4.01)).all()  # an uncut box grows by the factor
+    meta = yaml.safe_load((out / "dataset.yaml").read_text())
+    assert meta["augment"]["zoom"] == [3.0, 4.0] and meta["augment"]["zoom_p"] == 1.0
+    assert meta["counts"]["positive"] == int((res["objectness"] == 1).sum())
+    code, _, stderr = cli("augment", "--data", dataset, "--out", tmp_path / "bad", "--zoom", "0.5-2")
+    assert code == 2 and "--zoom" in stderr and not (tmp_path / "bad").exists()
+
+
 def test_same_seed_same_bytes_for_any_workers(cli, dataset, tmp_path):
     args = ["--data", dataset, "--copies", "2", "--brightness", "-50-50", "--fog", "10-90",
             "--drop", "lidar", "--drop-p", "0.5"]

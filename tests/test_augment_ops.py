@@ -21,6 +21,8 @@ from artuga.augment import (
     random_drop,
     salt_pepper,
     vflip,
+    zoom,
+    zoom_boxes,
 )
 from artuga.augment.dataset import PAPER_GROWTH, plan_copies
 from artuga.augment.demo import demo_image
@@ -106,12 +108,47 @@ def test_negatives_stay_negative_through_every_op():
     neg = np.full((1, 4), np.nan)
     empty = np.zeros((0, 4))
     pipe = build_pipeline(AugmentConfig(hflip=1.0, vflip=1.0, salt_pepper=0.01, brightness=(-50, 50),
-                                        fog=(10, 90), drop=("lidar",), drop_p=1.0, brightness_p=1.0, fog_p=1.0))
+                                        fog=(10, 90), drop=("lidar",), drop_p=1.0, brightness_p=1.0, fog_p=1.0,
+                                        zoom=(1.5, 2.0), zoom_p=1.0))
     _, nb, ops = pipe(img, neg, np.random.default_rng(0))
     assert np.isnan(nb).all() and nb.shape == (1, 4)
-    assert ops[:2] == ["hflip", "vflip"]
+    assert ops[:2] == ["hflip", "vflip"] and ops[2].startswith("zoom x")
     _, nb, _ = pipe(img, empty, np.random.default_rng(0))
     assert nb.shape == (0, 4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(1.0, 4.0), st.integers(0, 2**31 - 1))
+def test_zoomed_box_follows_the_pixels(factor, seed):
+    """A white square's zoomed pixels lie where the zoomed box says (to the bilinear blur's pixel)."""
+    img = np.zeros((96, 128, 3), np.uint8)
+    img[30:62, 40:88] = 255
+    box = np.array([[40.0, 30.0, 88.0, 62.0]])
+    out, nb, desc = zoom(img, box, np.random.default_rng(seed), factor=factor)
+    assert out.shape == img.shape and desc == f"zoom x{factor:.2f}"
+    if np.isnan(nb).any():  # cut to less than POSITIVE_MIN_FRACTION of the box and of the image
+        return
+    ys, xs = np.nonzero(out[..., 0] >= 128)
+    np.testing.assert_allclose([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], nb[0], atol=1.01)
+    # the window holds the box centre: the centre stays in view
+    assert nb[0, 0] <= 128 and nb[0, 2] >= 0 and (nb[0, 2] - nb[0, 0]) > 0
+
+
+def test_zoom_box_rule_and_identity():
+    img = _image(64, 64)
+    out, nb, _ = zoom(img, np.array([[8.0, 8.0, 24.0, 24.0]]), np.random.default_rng(0), factor=1.0)
+    np.testing.assert_array_equal(out, img)
+    np.testing.assert_allclose(nb, [[8.0, 8.0, 24.0, 24.0]])
+    # a window showing 25 % of a small box drops it; 50 % keeps it, clipped to the image
+    assert np.isnan(zoom_boxes(np.array([[0.0, 0.0, 8.0, 8.0]]), 4.0, 4.0, 0.5, (64, 64))).all()
+    np.testing.assert_allclose(zoom_boxes(np.array([[0.0, 0.0, 8.0, 8.0]]), 4.0, 0.0, 0.5, (64, 64)),
+                               [[0.0, 0.0, 8.0, 16.0]])
+    # a box that fills a third of the image after the zoom stays a positive however much is cut
+    np.testing.assert_allclose(zoom_boxes(np.array([[0.0, 0.0, 64.0, 64.0]]), 16.0, 16.0, 0.5, (64, 64)),
+                               [[0.0, 0.0, 64.0, 64.0]])
+    assert np.isnan(zoom_boxes(np.full((1, 4), np.nan), 0.0, 0.0, 0.5, (64, 64))).all()
+    with pytest.raises(ValueError, match="zoom factor"):
+        zoom(img, np.zeros((0, 4)), np.random.default_rng(0), factor=0.5)
 
 
 def test_salt_pepper_fraction_values_and_independent_masks():

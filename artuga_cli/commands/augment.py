@@ -34,9 +34,10 @@ Examples:
 
 
 def _weather(text: str | None, p_text: str | None, option: str, default: tuple[float, float] | None,
-             default_p: float, low: float, high: float) -> tuple[tuple[float, float] | None, float]:
-    """(range, share of the copies) of --brightness/--fog: a range given alone applies to every copy
-    (as before the shares existed), nothing given is AugmentConfig's default range and share."""
+             default_p: float, low: float, high: float, unit: str = "percent", example: str = "50-90"
+             ) -> tuple[tuple[float, float] | None, float]:
+    """(range, share of the copies) of --brightness/--fog/--zoom: a range given alone applies to every
+    copy (as before the shares existed), nothing given is AugmentConfig's default range and share."""
     from artuga.augment.ranges import parse_percent_range, parse_probability
 
     p = None if p_text is None else parse_probability(p_text, f"{option}-p")
@@ -44,7 +45,7 @@ def _weather(text: str | None, p_text: str | None, option: str, default: tuple[f
         return None, default_p if p is None else p
     if text is None:
         return default, default_p if p is None else p
-    return parse_percent_range(text, option, low, high), 1.0 if p is None else p
+    return parse_percent_range(text, option, low, high, unit, example), 1.0 if p is None else p
 
 
 def augment(
@@ -70,6 +71,13 @@ def augment(
     fog_p: str | None = typer.Option(None, "--fog-p", metavar="P",
                                      help="Share of the copies that get fog (default: the recipe's, or 1 "
                                      "with --fog A-B)."),
+    zoom: str | None = typer.Option(None, "--zoom", metavar="A-B|off",
+                                    help="Magnification drawn uniformly in A-B (1-10, e.g. 1-2.5) around a "
+                                    "window holding the box centre, as if flown lower; off. Default: the "
+                                    "recipe's (docs/augment.md)."),
+    zoom_p: str | None = typer.Option(None, "--zoom-p", metavar="P",
+                                      help="Share of the copies that are zoomed (default: the recipe's, or 1 "
+                                      "with --zoom A-B)."),
     activation: str | None = typer.Option(None, "--activation", metavar="SHARES",
                                           help="Modality activation cases: each copy keeps one non-empty set of "
                                           "sensors on, the others zeroed. 'default' (the measured shares), 'off', "
@@ -110,6 +118,7 @@ def augment(
     bright_range, p_bright = _weather(brightness, brightness_p, "--brightness", D.brightness, D.brightness_p,
                                       -100, 1000)
     fog_range, p_fog = _weather(fog, fog_p, "--fog", D.fog, D.fog_p, 0, 100)
+    zoom_range, p_zoom = _weather(zoom, zoom_p, "--zoom", D.zoom, D.zoom_p, 1, 10, "times", "1-2.5")
     if activation is not None and drops:
         raise UsageError("--activation and --drop are two ways of training for sensor failure: give one")
     shares = parse_shares(activation if activation is not None else ("off" if drops else "default"))
@@ -123,7 +132,7 @@ def augment(
     config = AugmentConfig(hflip=p_h, vflip=p_v, salt_pepper=p_sp, brightness=bright_range,
                            fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding,
                            activation=None if shares is None else shares_tuple(shares),
-                           brightness_p=p_bright, fog_p=p_fog)
+                           brightness_p=p_bright, fog_p=p_fog, zoom=zoom_range, zoom_p=p_zoom)
 
     from artuga.augment.dataset import augment_dataset
 
