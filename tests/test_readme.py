@@ -203,14 +203,29 @@ def folder(tmp_path_factory) -> Path:
     return root
 
 
+def run_group(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
+    """``cmd`` in its own process group; on timeout the whole group is killed (the shell's
+    children too, which subprocess.run's timeout would leave running) and the test fails."""
+    import signal
+
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail(f"{cmd[-1][:200]!r}... ran past {timeout:.0f} s (killed)\n--- stderr (end) ---\n{err[-3000:]}")
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
 @pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
 def test_readme_block_runs(block, folder):
     if block.skip:
         pytest.skip(f"README line {block.line}: {block.skip}")
     script = "set -euo pipefail\n" + "\n".join(miniature(ln) for ln in block.text.splitlines()) + "\n"
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
-    done = subprocess.run(["bash", "-c", script], cwd=folder, env=env, capture_output=True, text=True,
-                          timeout=900)
+    done = run_group(["bash", "-c", script], folder, env, timeout=900)
     assert done.returncode == 0, (f"README block at line {block.line} ({block.heading}) failed "
                                   f"(exit {done.returncode}) as run:\n{script}\n--- stderr (end) ---\n"
                                   f"{done.stderr[-3000:]}")
