@@ -1,4 +1,4 @@
-"""`artuga augment`: flips, salt-and-pepper, brightness, stochastic fog and modality dropout."""
+"""`artuga augment`: flips, zoom, salt-and-pepper, brightness, stochastic fog and modality dropout."""
 
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ Examples:
   artuga augment --data dataset --out aug --activation T=0.5,all=0.5 --fog off
 
   artuga augment --fog 50-90
+
+  artuga augment --data dataset --out aug --zoom 1-2.5 --zoom-p 0.3
 
   artuga augment --data dataset --out aug --copies 4 --brightness=-50-50 --fog 10-90 --workers 2
 
