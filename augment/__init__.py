@@ -6,8 +6,9 @@ float xyxy boxes ``(N, 4)`` in continuous pixel coordinates.
 
 Owns the transforms (flips, zoom, brightness, fog, salt-and-pepper, modality dropout), the named
 weather conditions of the paper's Table III and `artuga augment` on a dataset folder. May
-import numpy, cv2, artuga.core and artuga.datasets (the dataset format, the channel list and
-its zero rule for a switched-off modality); never torch, artuga.model or the command layer.
+import numpy, cv2, artuga.core, artuga.datasets (the dataset format, the channel list and
+its zero rule for a switched-off modality), artuga.geometry.marker (when a cut marker is still a
+positive) and artuga.metrics.boxes (box geometry); never torch, artuga.model or the command layer.
 """
 
 from artuga.augment.channels import CHANNELS

@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from artuga.geometry.marker import POSITIVE_MIN_FRACTION
+from artuga.metrics.boxes import box_area
 
 
 def flip_boxes(boxes: np.ndarray, size: int, axis: int) -> np.ndarray:
@@ -56,10 +57,8 @@ def zoom_boxes(boxes: np.ndarray, x0: float, y0: float, scale: float, size: tupl
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     out = (b - [x0, y0, x0, y0]) / scale
     clipped = np.clip(out, 0.0, [w, h, w, h])
-    full = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
-    kept = np.clip(clipped[:, 2] - clipped[:, 0], 0, None) * np.clip(clipped[:, 3] - clipped[:, 1], 0, None)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        seen = (kept >= POSITIVE_MIN_FRACTION * full) | (kept >= POSITIVE_MIN_FRACTION * w * h)
+    full, kept = box_area(out), box_area(clipped)
+    seen = (kept >= POSITIVE_MIN_FRACTION * full) | (kept >= POSITIVE_MIN_FRACTION * w * h)
     clipped[~(seen & (kept > 0))] = np.nan
     return clipped
 
