@@ -91,8 +91,9 @@ class PipelineConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < low or (high is not None and v > high):
                 raise bad(key, want)
 
-        for key in ("frames", "test_frames", "patience", "lander_episodes"):
+        for key in ("frames", "test_frames", "patience", "lander_episodes", "lander_trials"):
             integer(key, 1)
+        integer("lander_perception_trials", 0)
         integer("seed", 0, SEED_MAX - 1000)  # the held-out capture uses seed + 1000
         integer("size", 16, 4096)
         integer("workers", 1, 256, optional=True)

@@ -128,6 +128,26 @@ def test_changed_settings_redo_the_stage_and_those_after_it(cli, tmp_path, tiny_
     assert len(pd.read_csv(out / "dataset_aug" / "labels.csv")) == 6 + n_train  # --copies 1
 
 
+def test_lander_trials_options_reach_the_lander_stages(cli, tmp_path, tiny_config, finished):
+    """--lander-trials sets the flights of land_sim (and land_sim_wind), a changed setting redoes it."""
+    out = tmp_path / "run"
+    shutil.copytree(finished[0], out)
+    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--lander-trials", "4", "--perception-trials", "0",
+                            "--only", "land_sim", "--json", "--quiet")
+    assert code == 0, err
+    stages = {s["stage"]: s["status"] for s in json.loads(stdout)["stages"]}
+    assert stages["land_sim"] == "done" and stages["land_sim_wind"] == "not selected", stages
+    assert json.loads((out / "land_sim" / "sim.json").read_text())["trials"] == 4
+    code, stdout, err = cli("pipeline", tiny_config, "--out", out, "--lander-trials", "4", "--only",
+                            "land_sim,land_sim_wind", "--json", "--quiet")  # its setting changed: redone
+    stages = {s["stage"]: s["status"] for s in json.loads(stdout)["stages"]}
+    assert stages["land_sim"] == "done (kept)" and stages["land_sim_wind"] == "done", stages
+    assert json.loads((out / "land_sim_wind" / "sim.json").read_text())["trials"] == 4
+    for flag in ("--lander-trials", "--perception-trials"):
+        code, _, err = cli("pipeline", "--out", tmp_path / "o", flag, "-1")
+        assert code == 2 and flag in err
+
+
 def test_pipeline_killed_in_training_resumes_and_force_works(tmp_path, tiny_config, finished):
     """Issue 9, 1: kill -9 once run/last.pt existed; the rerun (also --only train --force) said 'run folder
     is not empty'."""
@@ -174,6 +194,9 @@ def test_pipeline_bad_config_and_stage_names(cli, tmp_path):
     bad.write_text("frames: 10\nfrmaes: 3\n")
     code, _, err = cli("pipeline", bad, "--out", tmp_path / "o")
     assert code == 1 and "frmaes" in err and str(bad) in err and len(err.strip().splitlines()) == 1
+    bad.write_text("lander_trials: 0\n")
+    code, _, err = cli("pipeline", bad, "--out", tmp_path / "o")
+    assert code == 1 and "lander_trials" in err and str(bad) in err and len(err.strip().splitlines()) == 1
     code, _, err = cli("pipeline", "--out", tmp_path / "o", "--only", "synth,nope")
     assert code == 2 and "nope" in err
     code, _, err = cli("report", tmp_path / "nothing")

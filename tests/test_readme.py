@@ -19,7 +19,10 @@ Miniature sizes: each command line is changed as MINIATURE says, nothing else:
 - ``--frames N`` -> at most 12, ``--test-frames N`` -> at most 4, ``--epochs E`` -> 1,
   ``--copies K`` -> at most 1, ``--episodes N`` -> at most 20, ``--trials N`` -> at most 5,
   ``--resolution WxH`` -> 320x240 when larger;
-- ``artuga pipeline`` without ``--frames`` gets ``--frames 12 --test-frames 4 --epochs 1``;
+- ``--lander-trials N`` -> at most 5, ``--perception-trials N`` -> at most 1;
+- ``artuga pipeline`` without ``--frames`` gets ``--frames 12 --test-frames 4 --epochs 1``, without
+  ``--lander-trials`` ``--lander-trials 5``, without ``--perception-trials`` ``--perception-trials 1``
+  (its lander stages fly 1000 + 1000 + 20 landings by default, the perception ones rendered);
   ``artuga train`` without ``--epochs`` or ``--resume`` gets ``--epochs 1``, and trains the tiny
   preset where the line says ``--preset paper`` (the same code, 40x fewer parameters);
 - ``artuga bench`` times the tiny preset once, without the ViT-B/16 baseline
@@ -56,7 +59,10 @@ INPUTS = {  # files the README assumes the reader brings: small valid ones (a CO
     "results.json": [{"image_id": 1, "category_id": 1, "bbox": [11, 8, 20, 15], "score": 0.9},
                      {"image_id": 2, "category_id": 1, "bbox": [30, 20, 10, 10], "score": 0.3}],
 }
-CAPS = {"--frames": 12, "--test-frames": 4, "--copies": 1, "--episodes": 20, "--trials": 5}
+CAPS = {"--frames": 12, "--test-frames": 4, "--copies": 1, "--episodes": 20, "--trials": 5, "--lander-trials": 5,
+        "--perception-trials": 1}
+#: what a README `artuga pipeline` line gets when it does not say (and .ci/run's step 1 uses)
+PIPELINE_MINIATURE = {"--frames": "12 --test-frames 4 --epochs 1", "--lander-trials": "5", "--perception-trials": "1"}
 
 
 @dataclass
@@ -124,8 +130,9 @@ def _segment(seg: str) -> str:
     if words[0] == "scripts/setup.sh" or ("pytest" in words and "-m" in words):
         return f"{lead}true{trail}"
     sub = words[words.index("artuga") + 1] if "artuga" in words[:-1] else ""
-    if sub == "pipeline" and "--frames" not in core:
-        core += " --frames 12 --test-frames 4 --epochs 1"
+    if sub == "pipeline":
+        core += "".join(f" {flag} {value}" for flag, value in PIPELINE_MINIATURE.items()
+                        if not re.search(rf"{re.escape(flag)}(\s|=)", core))
     if sub == "train":
         core = re.sub(r"--preset\s+paper", "--preset tiny", core)
         if "--epochs" not in core and "--resume" not in core:
@@ -163,9 +170,20 @@ def test_readme_has_command_blocks():
     assert BLOCKS and "pipeline --out demo" in BLOCKS[0].text  # the Quick start comes first
 
 
+def test_ci_runs_the_quick_start_at_the_readme_tests_miniature_size():
+    """.ci/run's step 1 (the Quick start on a runtime-only install) uses the sizes this test gives it."""
+    quick = miniature(next(ln for ln in BLOCKS[0].text.splitlines() if "artuga pipeline" in ln))
+    flags = " ".join(quick.split("pipeline --out demo", 1)[1].split())
+    ci = " ".join((ROOT / ".ci" / "run").read_text().replace("\\\n", " ").split())
+    assert flags and flags in ci
+
+
 def test_miniature_rules():
     assert miniature("scripts/setup.sh && .venv/bin/artuga pipeline --out demo      # set up") == \
-        "true && artuga pipeline --out demo --frames 12 --test-frames 4 --epochs 1"
+        "true && artuga pipeline --out demo --frames 12 --test-frames 4 --epochs 1 --lander-trials 5 " \
+        "--perception-trials 1"
+    assert miniature("artuga pipeline --out d --frames 40 --lander-trials 200 --perception-trials=0") == \
+        "artuga pipeline --out d --frames 12 --lander-trials 5 --perception-trials=0"
     assert miniature("scripts/setup.sh --dev && .venv/bin/python -m pytest -q") == "true && true"
     assert miniature("artuga synth --out c --frames 914 --resolution 1440x1080") == \
         "artuga synth --out c --frames 12 --resolution 320x240"

@@ -17,6 +17,8 @@ Examples:
 
   artuga pipeline --out demo --frames 100 --epochs 2 --only synth,fuse
 
+  artuga pipeline --out quick --frames 40 --epochs 1 --lander-trials 20 --perception-trials 0
+
   artuga report demo
 """
 
@@ -27,6 +29,12 @@ def pipeline(
     frames: int | None = typer.Option(None, "--frames", min=1, help="Training capture frames."),
     test_frames: int | None = typer.Option(None, "--test-frames", min=1, help="Held-out capture frames."),
     epochs: int | None = typer.Option(None, "--epochs", min=1, help="Training epochs."),
+    lander_trials: int | None = typer.Option(None, "--lander-trials", min=1,
+                                             help="Flights of each lander simulation, without and with wind "
+                                                  "(default 1000)."),
+    perception_trials: int | None = typer.Option(None, "--perception-trials", min=0,
+                                                 help="Flights with rendering, fusion and the trained ViTAL in "
+                                                      "the loop (default 20; 0 skips the stage)."),
     seed: int | None = seed_option(None, help="Seed for every stage (default 0, or the config's)."),
     workers: int | None = workers_option(help="Worker processes for synth/fuse/augment (outputs do not depend "
                                          "on it)."),
@@ -44,7 +52,8 @@ def pipeline(
 
     cfg = PipelineConfig.from_yaml(config) if config is not None else PipelineConfig()
     for key, value in (("frames", frames), ("test_frames", test_frames), ("epochs", epochs), ("seed", seed),
-                       ("workers", workers)):
+                       ("workers", workers), ("lander_trials", lander_trials),
+                       ("lander_perception_trials", perception_trials)):
         if value is not None:
             setattr(cfg, key, value)
     stages = [s.strip() for s in only.split(",")] if only else None
