@@ -171,6 +171,31 @@ def test_thermal_box_is_warmer_than_surroundings(capture, tables):
     assert warmer / checked >= 0.9
 
 
+def test_scene_counts_heaters_in_view_and_lidar_pad_returns(capture, tables):
+    """scene.csv's heaters_in_view and lidar_pad_points agree with the written files: no heater of a
+    marker out of view, all five of a marker wholly in view; the pad's returns lie within its box
+    and include every return at the pad's depth well inside it."""
+    cal = load_calibration(capture / "calibration.yaml")
+    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str}).merge(tables, on="frame")
+    assert scene["heaters_in_view"].between(0, 5).all() and (scene["lidar_pad_points"] >= 0).all()
+    assert (scene.loc[scene["intent"] == "out_of_view", "heaters_in_view"] == 0).all()
+    checked = 0
+    for _, row in scene[scene["objectness"] == 1].iterrows():
+        box = np.array([row.xmin, row.ymin, row.xmax, row.ymax])
+        if not fully_inside(box, cal.visual.width, cal.visual.height):
+            continue
+        assert row.heaters_in_view == 5, row.frame
+        xyz, _ = read_cloud(capture / "lidar" / f"{row.frame}.pcd")
+        uv, depth, _ = project_lidar(cal, xyz)
+        inside = in_box(uv, box, shrink=0.35)  # the middle of the box: the pad top, whatever its yaw
+        if inside.sum() < 20:
+            continue
+        on_top = inside & (np.abs(depth - np.median(depth[inside])) < 0.05)
+        assert on_top.sum() <= row.lidar_pad_points <= in_box(uv, box).sum(), row.frame
+        checked += 1
+    assert checked >= 10
+
+
 def _digest(root: Path) -> dict[str, str]:
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file()}

@@ -27,13 +27,13 @@ from artuga.datasets.synth.options import SynthConfig
 from artuga.datasets.synth.raycast import PAD_TOP
 from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
 from artuga.datasets.synth.rig import Rig, default_rig
-from artuga.datasets.synth.scene import Scene, project_points, sample_scene
+from artuga.datasets.synth.scene import Scene, project_points, sample_scene, sensor_pose, world_to_sensor
 from artuga.geometry import marker
 from artuga.geometry.projection import pixel_box
 
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
-                 "visible_fraction", "clutter", "decoys"]
+                 "visible_fraction", "clutter", "decoys", "heaters_in_view", "lidar_pad_points"]
 PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
 
 
@@ -47,6 +47,23 @@ def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
     if box is None:
         return None
     return box, abs(cv2.contourArea((uv + 0.5).astype(np.float32)))
+
+
+def heaters_in_view(scene_pose, rig: Rig) -> int:
+    """How many of the marker's five heated elements have their centre inside both the visual and
+    the thermal image (in front of both cameras): what the fused thermal channel can show of them."""
+    pts = marker.heater_object_points()
+    uv, z = project_points(scene_pose, rig, pts)
+    seen = (z > 0.05) & _inside(uv, rig.visual.width, rig.visual.height)
+    tc = world_to_sensor(pts, *sensor_pose(scene_pose, rig.T_visual_thermal))
+    front = tc[:, 2] > 0.05
+    tuv = np.full((len(pts), 2), -1.0)
+    tuv[front] = rig.thermal.project(tc[front])
+    return int((seen & front & _inside(tuv, rig.thermal.width, rig.thermal.height)).sum())
+
+
+def _inside(uv: np.ndarray, width: int, height: int) -> np.ndarray:
+    return (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
 
 
 def frame_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
@@ -63,7 +80,7 @@ def render_frame(index: int, intent: str, seed: int, rig: Rig) -> dict[str, Any]
     heater_dk = float(rng.uniform(15.0, 45.0))
     visual, hits = render_visual(scene, rig, rng)
     thermal = render_thermal(scene, rig, rng, heater_dk)
-    xyz, intensity = render_lidar(scene, rig, rng)
+    xyz, intensity, on_pad = render_lidar(scene, rig, rng)
 
     box = marker_box(scene.pose, rig)
     visible_px = int(np.count_nonzero(hits.sid == PAD_TOP))
@@ -86,7 +103,8 @@ def render_frame(index: int, intent: str, seed: int, rig: Rig) -> dict[str, Any]
         "gt": gt,
         "scene": [name, round(p.roll_deg, 3), round(p.pitch_deg, 3), scene.surface, scene.lighting.mode,
                   round(scene.lighting.t_air, 2), round(heater_dk, 2), intent, round(min(frac, 1.0), 4),
-                  "|".join(c.name for c in scene.clutter), "|".join(scene.decoys)],
+                  "|".join(c.name for c in scene.clutter), "|".join(scene.decoys),
+                  heaters_in_view(p, rig), int(on_pad.sum())],
         "visual": png_v.tobytes(),
         "thermal": png_t.tobytes(),
         "lidar": pcd_bytes(xyz, intensity),

@@ -190,8 +190,9 @@ def render_thermal(scene: Scene, rig: Rig, rng: np.random.Generator, heater_dk: 
     return np.clip(np.round(img * 100.0), 0, 65535).astype(np.uint16)
 
 
-def render_lidar(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Points (N, 3) float32 in the LiDAR frame and intensity (N,) float32."""
+def render_lidar(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (N, 3) float32 in the LiDAR frame, intensity (N,) float32, and (N,) bool: the return is
+    from the pad top."""
     lid = rig.lidar
     dirs = lid.directions().astype(np.float32)
     R, C = sensor_pose(scene.pose, rig.T_visual_lidar)
@@ -224,4 +225,4 @@ def render_lidar(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.n
     r = hits.t + rng_noise
     keep = np.isfinite(hits.t) & (r >= lid.min_range_m) & (r <= lid.max_range_m) & (rng.random(n) >= p_drop)
     pts = dirs[keep] * r[keep, None]
-    return pts.astype(np.float32), np.clip(intensity[keep], 0, 255).astype(np.float32)
+    return pts.astype(np.float32), np.clip(intensity[keep], 0, 255).astype(np.float32), (hits.sid == PAD_TOP)[keep]

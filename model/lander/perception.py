@@ -66,7 +66,7 @@ def render_frame_at(root: Path, position: np.ndarray, world_seed: int, rng: np.r
     heater_dk = float(world.uniform(15.0, 45.0))
     visual, _ = render_visual(scene, rig, rng)
     thermal = render_thermal(scene, rig, rng, heater_dk)
-    xyz, intensity = render_lidar(scene, rig, rng)
+    xyz, intensity, _ = render_lidar(scene, rig, rng)
     layout = CaptureLayout(root)
     for path in (layout.visual(FRAME), layout.thermal(FRAME), root / "lidar" / f"{FRAME}.pcd"):
         path.parent.mkdir(parents=True, exist_ok=True)
