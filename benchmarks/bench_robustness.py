@@ -1,6 +1,7 @@
 """The paper's Tables II, III and IV regenerated from scratch on synthetic data, over several training seeds.
 
     python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--control-seeds 0] [--threads N] [--quick]
+                                          [--no-table4 | --table4-from OLD_ROBUSTNESS.json]
 
 Every option of every command is left at its default (the issue 10 measurement):
 
@@ -81,8 +82,9 @@ def evaluate(run: Path, heldout: Path, mode: str, threads: int | None) -> list[d
 
 
 def frame_facts(heldout: Path, capture: Path) -> Any:
-    """Per held-out positive: altitude, visible fraction, lighting, and whether its box shows any
-    heat above the frame (hottest box pixel - frame median of the thermal channel, grey levels)."""
+    """Per held-out positive: altitude, visible fraction, lighting, heated elements in view and LiDAR
+    returns on the pad (synth's scene.csv), and whether its box shows any heat above the frame
+    (hottest box pixel - frame median of the thermal channel, grey levels)."""
     import cv2
     import numpy as np
     import pandas as pd
@@ -98,12 +100,31 @@ def frame_facts(heldout: Path, capture: Path) -> Any:
         box = t[int(r.ymin):int(np.ceil(r.ymax)), int(r.xmin):int(np.ceil(r.xmax))]
         heat.append(float(box.max() - np.median(t[t > 0])) if box.size and (t > 0).any() else 0.0)
     pos["box_heat"] = heat
+    pos["box_side_px"] = np.sqrt((pos["xmax"] - pos["xmin"]) * (pos["ymax"] - pos["ymin"]))  # of the 160 px image
     return pos.set_index("image")
 
 
 #: Thermal grey levels above the frame median below which a box shows no heat (ambient mode:
 #: 10 levels = 1.6 K; the heated elements are 15-45 K above the air).
 NO_HEAT_LEVELS = 10
+
+
+def breakdown(rows: Any) -> dict[str, int]:
+    """What a set of held-out positives shows: counts by altitude, visibility, lighting, heat, heated
+    elements in view (0, 1, 2 or more of the five) and box size (sqrt of its area in fused pixels),
+    the fewest LiDAR returns on a pad, the median and the largest box."""
+    return {"visible_under_half": int((rows["visible_fraction"] < 0.5).sum()),
+            "below_3m": int((rows["altitude_m"] < 3).sum()),
+            "above_7m": int((rows["altitude_m"] > 7).sum()),
+            "night": int((rows["lighting"] == "night").sum()),
+            "box_without_heat": int((rows["box_heat"] < NO_HEAT_LEVELS).sum()),
+            "heaters_in_view_0": int((rows["heaters_in_view"] == 0).sum()),
+            "heaters_in_view_1": int((rows["heaters_in_view"] == 1).sum()),
+            "heaters_in_view_2_plus": int((rows["heaters_in_view"] >= 2).sum()),
+            "box_side_under_50px": int((rows["box_side_px"] < 50).sum()),
+            "box_side_px_median": round(float(rows["box_side_px"].median()), 1) if len(rows) else 0.0,
+            "box_side_px_max": round(float(rows["box_side_px"].max()), 1) if len(rows) else 0.0,
+            "lidar_pad_points_min": int(rows["lidar_pad_points"].min()) if len(rows) else 0}
 
 
 def misses(run: Path, mode: str, facts: Any) -> dict[str, dict[str, int]]:
@@ -114,12 +135,7 @@ def misses(run: Path, mode: str, facts: Any) -> dict[str, dict[str, int]]:
     for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
         pred = pd.read_csv(csv).set_index("image")
         miss = facts[pred.reindex(facts.index)["score"].to_numpy() < 0.5]
-        out[csv.stem] = {"missed": len(miss), "of": len(facts),
-                         "visible_under_half": int((miss["visible_fraction"] < 0.5).sum()),
-                         "below_3m": int((miss["altitude_m"] < 3).sum()),
-                         "above_7m": int((miss["altitude_m"] > 7).sum()),
-                         "night": int((miss["lighting"] == "night").sum()),
-                         "box_without_heat": int((miss["box_heat"] < NO_HEAT_LEVELS).sum())}
+        out[csv.stem] = {"missed": len(miss), "of": len(facts), **breakdown(miss)}
     return out
 
 
@@ -187,12 +203,17 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads for train/eval (default: torch's)")
     ap.add_argument("--workers", type=int, default=2, help="synth/fuse/augment worker processes (speed only)")
     ap.add_argument("--no-table4", action="store_true", help="skip the plain-ViT control and the latencies")
+    ap.add_argument("--table4-from", type=Path, default=None, metavar="JSON",
+                    help="skip them and carry Table IV over from an earlier full run's robustness.json, marked "
+                         "with that run's date and machine (only when it used the same captures)")
     ap.add_argument("--control-seeds", default=None,
                     help="training seeds of the plain-ViT control (default: --seeds; fewer saves time)")
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
+    carried = _previous_table4(a.table4_from, a.frames, a.heldout) if a.table4_from else None
+    a.no_table4 = a.no_table4 or carried is not None
     control_seeds = seeds if a.control_seeds is None else [int(s) for s in a.control_seeds.split(",")]
     frames, heldout_frames, epochs, copies = a.frames, a.heldout, None, []
     if a.quick:
@@ -255,11 +276,7 @@ def main() -> None:
         "all_rows_reach_paper_ap50": all(r.get("ap50_min_reaches_paper", True) for r in table2 + table3),
         "all_rows_tpr_at_least_0.98": all(r.get("tpr_min_at_least_0.98", True) for r in table2 + table3),
         "all_row_ap50_min": next(r["ap50_min"] for r in table2 if r["condition"] == "All"),
-        "heldout_positives": {"n": len(facts), "visible_under_half": int((facts["visible_fraction"] < 0.5).sum()),
-                              "below_3m": int((facts["altitude_m"] < 3).sum()),
-                              "above_7m": int((facts["altitude_m"] > 7).sum()),
-                              "night": int((facts["lighting"] == "night").sum()),
-                              "box_without_heat": int((facts["box_heat"] < NO_HEAT_LEVELS).sum())},
+        "heldout_positives": {"n": len(facts), **breakdown(facts)},
         "missed_positives": missed,
     }
     md = [markdown(table2, "Modality failure (paper Table II), the row names the modalities left on"),
@@ -275,6 +292,10 @@ def main() -> None:
                              latency("tiny-vit", 160, a.latency_runs), vit_b16_latency(a.latency_runs)]
         result["table4"] = t4
         md.append(_table4_md(t4))
+    elif carried is not None:
+        result["table4"] = carried
+        result["control_seeds"] = carried.get("vit_seeds", [])
+        md.append(_table4_md(carried))
     result["machine"] = machine_info()
     result["seconds"] = round(time.perf_counter() - t0, 1)
     if a.quick:  # a check that the script runs, not a result: stays in the work folder
@@ -287,6 +308,21 @@ def main() -> None:
     print("\n".join(md))
     print(f"training: max {result['training_max_seconds']:.0f} s, max peak RSS "
           f"{result['training_max_peak_rss_mb']:.0f} MB; wrote {path}")
+
+
+def _previous_table4(path: Path, frames: int, heldout: int) -> dict[str, Any]:
+    """Table IV of an earlier full run (its robustness.json), stamped with where it came from.
+
+    Refused (SystemExit) when it has none or it was measured on other captures."""
+    old = json.loads(path.read_text()) if path.is_file() else {}
+    want = {"train": {"frames": frames, "seed": TRAIN_CAPTURE_SEED},
+            "heldout": {"frames": heldout, "seed": HELDOUT_SEED}}
+    if "table4" not in old or old.get("captures") != want or old.get("quick"):
+        raise SystemExit(f"--table4-from: {path} has no Table IV measured on these captures")
+    t4 = dict(old["table4"])
+    m = old.get("machine", {})
+    t4.setdefault("carried_from", {"date": m.get("date"), "cpu": m.get("cpu"), "cores": m.get("cores")})
+    return t4
 
 
 def _yaml(path: Path) -> dict[str, Any]:
@@ -326,6 +362,10 @@ def _table4_md(t4: dict[str, Any]) -> str:
         lines.append(f"| {label}{size} | {cells} | {extra} |")
     for r in lat[2:]:
         lines.append(f"| {r['preset']} at 160 px (latency only) | | | | {r['parameters']:,} | {r['latency_ms']} |")
+    if "carried_from" in t4:
+        c = t4["carried_from"]
+        lines += ["", f"(Table IV carried over from the full run of {c.get('date')} on the same captures, "
+                      f"{c.get('cpu')}, {c.get('cores')} cores.)"]
     lines += ["", "The paper's Table IV (Jetson AGX Orin, its real data):", "",
               "| Model | F1-Score | AP50 | AP50:95 | Time (ms) | parameters |", "|:---|---:|---:|---:|---:|---:|"]
     lines += [f"| {m} | {f1} | {ap} | {ap2} | {t} | {n} |" for m, f1, ap, ap2, t, n in PAPER_TABLE_IV]
