@@ -1,6 +1,7 @@
 """ViTAL's losses: sigmoid focal loss on objectness, an IoU-family loss on positive boxes.
 
-``focal`` follows Lin et al. (2017) with alpha 0.25, gamma 2 (torchvision's formula);
+``focal`` follows Lin et al. (2017) with alpha 0.25 (``artuga train --focal-alpha``), gamma 2
+(torchvision's formula);
 the box loss is ``1 - CIoU`` (default), ``1 - DIoU`` or ``1 - GIoU`` averaged over the
 positive samples of the batch only (0 when the batch has none), as the paper's Table I.
 """
@@ -12,12 +13,13 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from artuga.model.box_ops import complete_iou_pairs, distance_iou_pairs, generalized_iou_pairs
+from artuga.model.options import FOCAL_ALPHA
 from torch import Tensor
 
 BOX_LOSSES = ("ciou", "diou", "giou")
 
 
-def sigmoid_focal_loss(logits: Tensor, targets: Tensor, alpha: float = 0.25, gamma: float = 2.0) -> Tensor:
+def sigmoid_focal_loss(logits: Tensor, targets: Tensor, alpha: float = FOCAL_ALPHA, gamma: float = 2.0) -> Tensor:
     """Mean focal loss of (N,) logits against (N,) {0, 1} targets -> scalar.
 
     FL = -alpha_t (1 - p_t)^gamma log(p_t), alpha_t = alpha for positives, 1 - alpha for
@@ -57,7 +59,7 @@ class LossParts:
 
 def detection_loss(obj_logit: Tensor, box_xyxy: Tensor, target_obj: Tensor, target_box: Tensor,
                    kind: str = "ciou", w_obj: float = 1.0, w_box: float = 1.0,
-                   alpha: float = 0.25, gamma: float = 2.0) -> LossParts:
+                   alpha: float = FOCAL_ALPHA, gamma: float = 2.0) -> LossParts:
     """ViTAL's loss for a batch.
 
     obj_logit (N,), box_xyxy (N, 4) normalized predictions; target_obj (N,) {0, 1};

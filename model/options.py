@@ -17,6 +17,7 @@ from artuga.model.runs import TRAIN_ROOT
 #: The dataset folder `artuga fuse` writes by default, and what train/predict/eval read without --data.
 DEFAULT_DATA = Path("dataset")
 PRESETS = ("auto", "tiny", "paper", "tiny-vit")  # tiny-vit: Table IV's plain-ViT control (model/vit_plain.py)
+FOCAL_ALPHA = 0.25  # the paper's (Lin et al. 2017): the focal loss's weight of positives, negatives 1 - alpha
 #: Default epochs per preset: the paper's 200; tiny is sized to train the 914-frame recipe
 #: (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
 DEFAULT_EPOCHS = {"paper": 200, "tiny": 8, "tiny-vit": 8}
@@ -40,6 +41,7 @@ class TrainOptions:
     device: str = "auto"
     workers: int = 0
     loss: str = "ciou"
+    focal_alpha: float = FOCAL_ALPHA  # focal loss weight of positives (-1: no weighting)
     w_obj: float = 1.0
     w_box: float = 1.0
     amp: bool = True

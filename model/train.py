@@ -37,7 +37,7 @@ from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss
-from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, TrainOptions
+from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, FOCAL_ALPHA, TrainOptions
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vit_plain import build_model
@@ -69,6 +69,8 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
     progress = progress or _plain_progress
     if opts.loss not in BOX_LOSSES:
         raise UsageError(f"--loss must be one of {', '.join(BOX_LOSSES)}, got {opts.loss!r}")
+    if not (0.0 <= opts.focal_alpha <= 1.0 or opts.focal_alpha == -1.0):
+        raise UsageError(f"--focal-alpha must be in [0, 1], or -1 for no weighting (got {opts.focal_alpha!r})")
     if opts.batch < 1 or opts.lr <= 0 or opts.patience < 1:
         raise UsageError("--batch and --patience must be >= 1 and --lr > 0")
     if opts.switch_data and not opts.resume:
@@ -144,7 +146,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     start_epoch = 0
     best_val, bad_epochs, best_epoch = math.inf, 0, 0
     train_args = {"seed": opts.seed, "batch": opts.batch, "lr": opts.lr, "patience": opts.patience,
-                  "lr_patience": opts.lr_patience, "loss": opts.loss, "w_obj": opts.w_obj,
+                  "lr_patience": opts.lr_patience, "loss": opts.loss,
+                  "focal_alpha": opts.focal_alpha, "w_obj": opts.w_obj,
                   "w_box": opts.w_box,
                   "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
                   "data": str(data.resolve()), "threads": opts.threads}
@@ -157,6 +160,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         saved = dict(ckpt.get("train", {}))
         train_args.update({k: saved[k] for k in ("seed", "batch", "loss", "w_obj", "w_box", "patience",
                                                   "lr_patience") if k in saved})
+        train_args["focal_alpha"] = float(saved.get("focal_alpha", FOCAL_ALPHA))  # runs before the option: 0.25
         if opts.threads is None and saved.get("threads"):  # float sums depend on it: same threads, same bits
             train_args["threads"] = int(saved["threads"])
             torch.set_num_threads(train_args["threads"])
@@ -178,6 +182,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     patience = int(train_args["patience"])
     kind = str(train_args["loss"])
     w_obj, w_box = float(train_args["w_obj"]), float(train_args["w_box"])
+    alpha = float(train_args["focal_alpha"])
 
     net = ddp.wrap(model)
     if ddp.main:
@@ -215,7 +220,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
             t_box = t_box.to(device)
             with autocast(device, use_amp):
                 obj, box = net(x)
-            parts = detection_loss(obj.float(), box.float(), t_obj, t_box, kind, w_obj, w_box)
+            parts = detection_loss(obj.float(), box.float(), t_obj, t_box, kind, w_obj, w_box, alpha)
             optimizer.zero_grad(set_to_none=True)
             scaler.scale(parts.total).backward()
             scaler.step(optimizer)
@@ -232,7 +237,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         if ddp.main:
             obj_all, box_all = forward(model, val_ds.images, device, amp=use_amp)
             vparts = detection_loss(obj_all, box_all, torch.from_numpy(val_ds.objectness),
-                                    torch.from_numpy(val_ds.boxes), kind, w_obj, w_box)
+                                    torch.from_numpy(val_ds.boxes), kind, w_obj, w_box, alpha)
             preds = Detections.from_logits(obj_all, box_all, w, h).arrays(val_labels["image"].tolist())
             metrics = validation_metrics(val_labels, preds)
             row = {"epoch": epoch, "lr": optimizer.param_groups[0]["lr"], "train_loss": float(train_parts[0]),

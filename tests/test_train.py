@@ -56,6 +56,23 @@ def test_train_cli_writes_run_files(cli, dataset, tmp_path):
     _one_line_error(code, err, "not empty")
 
 
+def test_focal_alpha_is_used_and_kept_by_resume(cli, dataset, tmp_path):
+    """--focal-alpha changes the objectness loss, is stored in the checkpoint and kept on --resume."""
+    losses = {}
+    for alpha in ("0.25", "0.75"):
+        run = tmp_path / f"a{alpha}"
+        code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "1", "--out", run, "--focal-alpha", alpha)
+        assert code == 0, err
+        assert torch.load(run / "last.pt", weights_only=True)["train"]["focal_alpha"] == float(alpha)
+        losses[alpha] = pd.read_csv(run / "results.csv")["train_obj_loss"].iloc[0]
+    assert losses["0.25"] != losses["0.75"]
+    code, _, err = cli("train", "--data", dataset, "--out", tmp_path / "a0.75", "--resume", "--epochs", "2")
+    assert code == 0, err
+    assert torch.load(tmp_path / "a0.75" / "last.pt", weights_only=True)["train"]["focal_alpha"] == 0.75
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--out", tmp_path / "bad", "--focal-alpha", "1.5")
+    assert code == 2 and "--focal-alpha" in err and not (tmp_path / "bad").exists()
+
+
 def test_training_reduces_loss(dataset, tmp_path):
     summary = train(TrainOptions(data=dataset, out=tmp_path / "r", preset="tiny", epochs=6, lr=1e-3,
                                  overrides=SMALL_OVERRIDES, figures=False))

@@ -80,6 +80,9 @@ def train(
     workers: int = typer.Option(D.workers, "--workers", min=0,
                                 help="DataLoader worker processes (images are in memory)."),
     loss: str = typer.Option(D.loss, "--loss", help="Box loss on positives: ciou, diou or giou."),
+    focal_alpha: float = typer.Option(D.focal_alpha, "--focal-alpha",
+                                      help="Focal loss weight of positive samples (negatives 1 - A; -1: no "
+                                           "weighting). The paper's 0.25."),
     input_size: int | None = typer.Option(None, "--input-size", help="Override the preset's input size."),
     widths: str | None = typer.Option(None, "--widths", help="Override the stem widths, e.g. 16,32,320."),
     embed_dim: int | None = typer.Option(None, "--embed-dim", help="Override e_d (d_model = 3 e_d)."),
@@ -115,6 +118,7 @@ def train(
         device=device,
         workers=workers,
         loss=loss,
+        focal_alpha=focal_alpha,
         amp=amp,
         threads=threads,
         switch_data=switch_data,
