@@ -2,6 +2,7 @@
 open choices, per-decision latency.
 
     python benchmarks/bench_lander.py [--quick] [--seeds 5] [--sb3-seeds 3] [--budget 10000] [--no-ablations]
+                                      [--parts must,latency,sb3,ablations,perception] [--ablation-cases A,B]
 
 1. Ours with the defaults of `artuga land train` (1 m grid) for --seeds training seeds: wall time,
    environment steps, greedy success on 1,000 grid starts, and the continuous simulator over
@@ -207,7 +208,8 @@ def comparison(seeds: int, budget: int) -> dict:
     return {"budget_steps": budget, "curve_every": CURVE_EVERY, "curve_starts": CURVE_STARTS, **out}
 
 
-def ablations(seeds: int, trials: int) -> list[dict]:
+def ablations(seeds: int, trials: int, only: list[str] | None = None) -> list[dict]:
+    """Each case against the defaults (``only``: the cases whose label starts with one of these)."""
     from artuga.model.lander.dqn import DQNOptions, run_greedy, sample_starts
     from artuga.model.lander.flight import FlightOptions, simulate, summarise
     from artuga.model.lander.policy import Policy
@@ -227,6 +229,10 @@ def ablations(seeds: int, trials: int) -> list[dict]:
         ("hard target update every 500", base_env, dataclasses.replace(base, tau=1.0, target_every=500,
                                                                          episodes=1500)),
     ]
+    if only:
+        cases = [c for c in cases if any(c[0].startswith(o) for o in only)]
+        if not cases:
+            raise SystemExit(f"--ablation-cases: no case starts with {only}")
     rows = []
     for label, env, opts in cases:
         per = []
@@ -403,6 +409,8 @@ def main() -> None:
                     "train one by the pipeline's recipe into benchmarks/out/lander_vital)")
     ap.add_argument("--perception-trials", type=int, default=100)
     ap.add_argument("--ablation-seeds", type=int, default=4)
+    ap.add_argument("--ablation-cases", default=None,
+                    help="comma list: run only the ablation cases whose label starts with one of these")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.sb3_seeds, args.budget, args.trials, args.no_ablations = 2, 1, 3000, 100, True
@@ -420,7 +428,8 @@ def main() -> None:
         ckpt = args.detector or prepare_detector(ROOT / "benchmarks" / "out" / "lander_vital")
         result["perception"] = perception(Path(ckpt), args.perception_trials)
     if "ablations" in parts and not args.no_ablations:
-        result["ablations"] = ablations(args.ablation_seeds, min(args.trials, 300))
+        only = [c.strip() for c in args.ablation_cases.split(",")] if args.ablation_cases else None
+        result["ablations"] = ablations(args.ablation_seeds, min(args.trials, 300), only)
     result["machine"]["load_avg_1m_end"] = round(__import__("os").getloadavg()[0], 2)
     result["seconds"] = round(time.time() - t0, 1)
     print("wrote", write_result(args.out, result))
