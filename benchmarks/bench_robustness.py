@@ -41,7 +41,8 @@ from bench_train_recipe import TRAIN_WRAPPER  # noqa: E402  (records wall time a
 from machine import RESULTS, machine_info, write_result  # noqa: E402
 
 TRAIN_CAPTURE_SEED, HELDOUT_SEED = 7100, 7101
-KEYS = ("tpr", "recall", "f1", "ap50", "ap50_95")
+KEYS = ("tpr", "tnr", "recall", "f1", "ap50", "ap50_95")  # the paper reports all but TNR
+HEADERS = {"tpr": "TPR", "tnr": "TNR", "recall": "Recall", "f1": "F1-Score", "ap50": "AP50", "ap50_95": "AP50:95"}
 
 
 def artuga(*args: Any, capture: bool = False) -> str:
@@ -104,6 +105,31 @@ def frame_facts(heldout: Path, capture: Path) -> Any:
     return pos.set_index("image")
 
 
+def negative_facts(heldout: Path, capture: Path) -> Any:
+    """Per held-out negative: intent (out_of_view / covered), lighting and synth's decoys."""
+    import pandas as pd
+
+    labels = pd.read_csv(heldout / "labels.csv")
+    labels["frame"] = [Path(p).stem for p in labels["image"]]
+    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str}, keep_default_na=False)
+    return labels[labels["objectness"] == 0].merge(scene, on="frame").set_index("image")
+
+
+def false_positives(run: Path, mode: str, negs: Any) -> dict[str, dict[str, int]]:
+    """Per row: negatives scored 0.5 or more, and how many show a printed look-alike or are at night."""
+    import pandas as pd
+
+    out = {}
+    for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
+        pred = pd.read_csv(csv).set_index("image")
+        fp = negs[pred.reindex(negs.index)["score"].to_numpy() >= 0.5]
+        out[csv.stem] = {"false_positives": len(fp), "of": len(negs),
+                         "lookalike_in_view": int(fp["decoys"].str.contains("lookalike").sum()),
+                         "night": int((fp["lighting"] == "night").sum()),
+                         "covered": int((fp["intent"] == "covered").sum())}
+    return out
+
+
 #: Thermal grey levels above the frame median below which a box shows no heat (ambient mode:
 #: 10 levels = 1.6 K; the heated elements are 15-45 K above the air).
 NO_HEAT_LEVELS = 10
@@ -150,7 +176,7 @@ def summarize(per_seed: list[list[dict[str, Any]]], paper: list[dict[str, Any]] 
                                "per_seed": {k: [round(x, 4) for x in v] for k, v in vals.items()}}
         p = next((r for r in paper or [] if r["condition"] == first["condition"]), None)
         if p is not None:
-            row["paper"] = {k: p[k] for k in KEYS}
+            row["paper"] = {k: p[k] for k in KEYS if k in p}
             row["ap50_min_reaches_paper"] = row["ap50_min"] >= p["ap50"]
             row["tpr_min_at_least_0.98"] = row["tpr_min"] >= 0.98
         rows.append(row)
@@ -159,11 +185,11 @@ def summarize(per_seed: list[list[dict[str, Any]]], paper: list[dict[str, Any]] 
 
 def markdown(rows: list[dict[str, Any]], title: str) -> str:
     lines = [f"**{title}**: mean (min) over the seeds; the paper's value in brackets", "",
-             "| Condition | TPR | Recall | F1-Score | AP50 | AP50:95 |", "|:---|---:|---:|---:|---:|---:|"]
+             "| Condition | " + " | ".join(HEADERS[k] for k in KEYS) + " |", "|:---|" + "---:|" * len(KEYS)]
     for r in rows:
         cells = []
         for k in KEYS:
-            paper = f" [{r['paper'][k]:.2f}]" if "paper" in r else ""
+            paper = f" [{r['paper'][k]:.2f}]" if k in r.get("paper", {}) else ""
             cells.append(f"{r[f'{k}_mean']:.2f} ({r[f'{k}_min']:.2f}){paper}")
         lines.append(f"| {r['condition']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -232,6 +258,8 @@ def main() -> None:
         artuga("fuse", "--capture", w / "heldout_capture", "--out", w / "heldout", "--workers", a.workers,
                "--overwrite")
     facts = frame_facts(w / "heldout", w / "heldout_capture")
+    negs = negative_facts(w / "heldout", w / "heldout_capture")
+    passed: dict[str, Any] = {}
     missed: dict[str, Any] = {}
     per_seed: dict[str, dict[str, list[list[dict[str, Any]]]]] = {"vital": {"ablation": [], "weather": []},
                                                                   "vit": {"ablation": [], "weather": []}}
@@ -256,6 +284,7 @@ def main() -> None:
                 per_seed[key][mode].append(evaluate(run, w / "heldout", mode, a.threads))
                 if key == "vital":
                     missed.setdefault(f"s{s}", {}).update(misses(run, mode, facts))
+                    passed.setdefault(f"s{s}", {}).update(false_positives(run, mode, negs))
     from artuga.metrics.paper import PAPER_TABLE_II, PAPER_TABLE_III
 
     table2 = summarize(per_seed["vital"]["ablation"], PAPER_TABLE_II)
@@ -278,6 +307,10 @@ def main() -> None:
         "all_row_ap50_min": next(r["ap50_min"] for r in table2 if r["condition"] == "All"),
         "heldout_positives": {"n": len(facts), **breakdown(facts)},
         "missed_positives": missed,
+        "heldout_negatives": {"n": len(negs), "lookalike_in_view": int(negs["decoys"].str.contains("lookalike").sum()),
+                              "night": int((negs["lighting"] == "night").sum()),
+                              "covered": int((negs["intent"] == "covered").sum())},
+        "false_positives": passed,
     }
     md = [markdown(table2, "Modality failure (paper Table II), the row names the modalities left on"),
           markdown(table3, "Weather (paper Table III)")]
