@@ -27,9 +27,9 @@ from artuga.datasets.synth.options import SynthConfig
 from artuga.datasets.synth.raycast import PAD_TOP
 from artuga.datasets.synth.render import render_lidar, render_thermal, render_visual
 from artuga.datasets.synth.rig import Rig, default_rig
-from artuga.datasets.synth.scene import Scene, project_points, sample_scene, sensor_pose, world_to_sensor
-from artuga.geometry import marker
-from artuga.geometry.projection import pixel_box
+from artuga.datasets.synth.scene import Scene, project_points, sample_scene, sensor_pose
+from artuga.geometry import marker, se3
+from artuga.geometry.projection import pixel_box, project_cloud
 
 FRAME_RATE_HZ = 10.0
 SCENE_COLUMNS = ["frame", "roll_deg", "pitch_deg", "surface", "lighting", "t_air_k", "heater_dk", "intent",
@@ -51,19 +51,15 @@ def marker_box(scene_pose, rig: Rig) -> tuple[np.ndarray, float] | None:
 
 def heaters_in_view(scene_pose, rig: Rig) -> int:
     """How many of the marker's five heated elements have their centre inside both the visual and
-    the thermal image (in front of both cameras): what the fused thermal channel can show of them."""
+    the thermal image (artuga.geometry.projection's rule): what the fused thermal channel can show."""
     pts = marker.heater_object_points()
-    uv, z = project_points(scene_pose, rig, pts)
-    seen = (z > 0.05) & _inside(uv, rig.visual.width, rig.visual.height)
-    tc = world_to_sensor(pts, *sensor_pose(scene_pose, rig.T_visual_thermal))
-    front = tc[:, 2] > 0.05
-    tuv = np.full((len(pts), 2), -1.0)
-    tuv[front] = rig.thermal.project(tc[front])
-    return int((seen & front & _inside(tuv, rig.thermal.width, rig.thermal.height)).sum())
-
-
-def _inside(uv: np.ndarray, width: int, height: int) -> np.ndarray:
-    return (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    seen = np.ones(len(pts), bool)
+    for cam, T_visual_cam in ((rig.visual, np.eye(4)), (rig.thermal, rig.T_visual_thermal)):
+        T_cam_world = se3.invert(se3.rigid(*sensor_pose(scene_pose, T_visual_cam)))
+        inside = np.zeros(len(pts), bool)
+        inside[project_cloud(pts, T_cam_world, cam.K, cam.dist, cam.width, cam.height).index] = True
+        seen &= inside
+    return int(seen.sum())
 
 
 def frame_scene(rng: np.random.Generator, rig: Rig, intent: str) -> Scene:
