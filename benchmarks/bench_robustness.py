@@ -82,52 +82,38 @@ def evaluate(run: Path, heldout: Path, mode: str, threads: int | None) -> list[d
     return json.loads(cache.read_text())["rows"]
 
 
-def frame_facts(heldout: Path, capture: Path) -> Any:
-    """Per held-out positive: altitude, visible fraction, lighting, heated elements in view and LiDAR
-    returns on the pad (synth's scene.csv), and whether its box shows any heat above the frame
-    (hottest box pixel - frame median of the thermal channel, grey levels)."""
+def heldout_facts(heldout: Path, capture: Path) -> tuple[Any, Any]:
+    """The held-out frames' truth, positives and negatives, indexed by image.
+
+    Positives: altitude, visible fraction, lighting, heated elements in view and LiDAR returns on
+    the pad (synth's scene.csv), box size, and whether the box shows any heat above the frame
+    (hottest box pixel - frame median of the thermal channel, grey levels). Negatives: intent
+    (out_of_view / covered), lighting and synth's decoys."""
     import cv2
     import numpy as np
     import pandas as pd
 
     labels = pd.read_csv(heldout / "labels.csv")
     labels["frame"] = [Path(p).stem for p in labels["image"]]
-    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str})
+    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str}, keep_default_na=False)
     frames = pd.read_csv(capture / "frames.csv", dtype={"frame": str})
-    pos = labels[labels["objectness"] == 1].merge(scene, on="frame").merge(frames, on="frame")
+    table = labels.merge(scene, on="frame").merge(frames, on="frame").set_index("image")
+    pos, negs = table[table["objectness"] == 1].copy(), table[table["objectness"] == 0]
     heat = []
-    for r in pos.itertuples():
-        t = cv2.imread(str(heldout / r.image), cv2.IMREAD_UNCHANGED)[..., 1].astype(float)
+    for image, r in pos.iterrows():
+        t = cv2.imread(str(heldout / image), cv2.IMREAD_UNCHANGED)[..., 1].astype(float)
         box = t[int(r.ymin):int(np.ceil(r.ymax)), int(r.xmin):int(np.ceil(r.xmax))]
         heat.append(float(box.max() - np.median(t[t > 0])) if box.size and (t > 0).any() else 0.0)
     pos["box_heat"] = heat
     pos["box_side_px"] = np.sqrt((pos["xmax"] - pos["xmin"]) * (pos["ymax"] - pos["ymin"]))  # of the 160 px image
-    return pos.set_index("image")
+    return pos, negs
 
 
-def negative_facts(heldout: Path, capture: Path) -> Any:
-    """Per held-out negative: intent (out_of_view / covered), lighting and synth's decoys."""
-    import pandas as pd
-
-    labels = pd.read_csv(heldout / "labels.csv")
-    labels["frame"] = [Path(p).stem for p in labels["image"]]
-    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str}, keep_default_na=False)
-    return labels[labels["objectness"] == 0].merge(scene, on="frame").set_index("image")
-
-
-def false_positives(run: Path, mode: str, negs: Any) -> dict[str, dict[str, int]]:
-    """Per row: negatives scored 0.5 or more, and how many show a printed look-alike or are at night."""
-    import pandas as pd
-
-    out = {}
-    for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
-        pred = pd.read_csv(csv).set_index("image")
-        fp = negs[pred.reindex(negs.index)["score"].to_numpy() >= 0.5]
-        out[csv.stem] = {"false_positives": len(fp), "of": len(negs),
-                         "lookalike_in_view": int(fp["decoys"].str.contains("lookalike").sum()),
-                         "night": int((fp["lighting"] == "night").sum()),
-                         "covered": int((fp["intent"] == "covered").sum())}
-    return out
+def negative_breakdown(rows: Any) -> dict[str, int]:
+    """What a set of held-out negatives shows: a printed look-alike in view, night, a covered marker."""
+    return {"lookalike_in_view": int(rows["decoys"].str.contains("lookalike").sum()),
+            "night": int((rows["lighting"] == "night").sum()),
+            "covered": int((rows["intent"] == "covered").sum())}
 
 
 #: Thermal grey levels above the frame median below which a box shows no heat (ambient mode:
@@ -153,16 +139,19 @@ def breakdown(rows: Any) -> dict[str, int]:
             "lidar_pad_points_min": int(rows["lidar_pad_points"].min()) if len(rows) else 0}
 
 
-def misses(run: Path, mode: str, facts: Any) -> dict[str, dict[str, int]]:
-    """Per row: positives scored below 0.5, split by what the frame shows (from eval's predictions)."""
+def outcomes(run: Path, mode: str, facts: Any, negs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Per row (from eval's predictions): positives scored below 0.5 and negatives scored 0.5 or more,
+    each split by what the frame shows."""
     import pandas as pd
 
-    out = {}
+    missed, passed = {}, {}
     for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
-        pred = pd.read_csv(csv).set_index("image")
-        miss = facts[pred.reindex(facts.index)["score"].to_numpy() < 0.5]
-        out[csv.stem] = {"missed": len(miss), "of": len(facts), **breakdown(miss)}
-    return out
+        score = pd.read_csv(csv).set_index("image")["score"]
+        miss = facts[score.reindex(facts.index).to_numpy() < 0.5]
+        fp = negs[score.reindex(negs.index).to_numpy() >= 0.5]
+        missed[csv.stem] = {"missed": len(miss), "of": len(facts), **breakdown(miss)}
+        passed[csv.stem] = {"false_positives": len(fp), "of": len(negs), **negative_breakdown(fp)}
+    return missed, passed
 
 
 def summarize(per_seed: list[list[dict[str, Any]]], paper: list[dict[str, Any]] | None) -> list[dict[str, Any]]:
@@ -257,8 +246,7 @@ def main() -> None:
     if not (w / "heldout" / "labels.csv").is_file():
         artuga("fuse", "--capture", w / "heldout_capture", "--out", w / "heldout", "--workers", a.workers,
                "--overwrite")
-    facts = frame_facts(w / "heldout", w / "heldout_capture")
-    negs = negative_facts(w / "heldout", w / "heldout_capture")
+    facts, negs = heldout_facts(w / "heldout", w / "heldout_capture")
     passed: dict[str, Any] = {}
     missed: dict[str, Any] = {}
     per_seed: dict[str, dict[str, list[list[dict[str, Any]]]]] = {"vital": {"ablation": [], "weather": []},
@@ -283,8 +271,9 @@ def main() -> None:
             for mode in ("ablation", "weather"):
                 per_seed[key][mode].append(evaluate(run, w / "heldout", mode, a.threads))
                 if key == "vital":
-                    missed.setdefault(f"s{s}", {}).update(misses(run, mode, facts))
-                    passed.setdefault(f"s{s}", {}).update(false_positives(run, mode, negs))
+                    row_missed, row_passed = outcomes(run, mode, facts, negs)
+                    missed.setdefault(f"s{s}", {}).update(row_missed)
+                    passed.setdefault(f"s{s}", {}).update(row_passed)
     from artuga.metrics.paper import PAPER_TABLE_II, PAPER_TABLE_III
 
     table2 = summarize(per_seed["vital"]["ablation"], PAPER_TABLE_II)
@@ -307,9 +296,7 @@ def main() -> None:
         "all_row_ap50_min": next(r["ap50_min"] for r in table2 if r["condition"] == "All"),
         "heldout_positives": {"n": len(facts), **breakdown(facts)},
         "missed_positives": missed,
-        "heldout_negatives": {"n": len(negs), "lookalike_in_view": int(negs["decoys"].str.contains("lookalike").sum()),
-                              "night": int((negs["lighting"] == "night").sum()),
-                              "covered": int((negs["intent"] == "covered").sum())},
+        "heldout_negatives": {"n": len(negs), **negative_breakdown(negs)},
         "false_positives": passed,
     }
     md = [markdown(table2, "Modality failure (paper Table II), the row names the modalities left on"),
