@@ -62,7 +62,9 @@ INPUTS = {  # files the README assumes the reader brings: small valid ones (a CO
 CAPS = {"--frames": 12, "--test-frames": 4, "--copies": 1, "--episodes": 20, "--trials": 5, "--lander-trials": 5,
         "--perception-trials": 1}
 #: what a README `artuga pipeline` line gets when it does not say (and .ci/run's step 1 uses)
-PIPELINE_MINIATURE = {"--frames": "12 --test-frames 4 --epochs 1", "--lander-trials": "5", "--perception-trials": "1"}
+PIPELINE_MINIATURE = {"--frames": f"{CAPS['--frames']} --test-frames {CAPS['--test-frames']} --epochs 1",
+                      "--lander-trials": str(CAPS["--lander-trials"]),
+                      "--perception-trials": str(CAPS["--perception-trials"])}
 
 
 @dataclass
