@@ -73,6 +73,26 @@ def test_focal_alpha_is_used_and_kept_by_resume(cli, dataset, tmp_path):
     assert code == 2 and "--focal-alpha" in err and not (tmp_path / "bad").exists()
 
 
+def test_default_focal_alpha_and_checkpoints_from_before_the_option(cli, dataset, tmp_path):
+    """No --focal-alpha: the paper's 0.25 is used and stored; a checkpoint without the key (written
+    before the option existed, so trained with 0.25) resumes with 0.25, not with the new run's value."""
+    from artuga.model.options import FOCAL_ALPHA
+
+    run = tmp_path / "default"
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "1", "--out", run)
+    assert code == 0, err
+    assert torch.load(run / "last.pt", weights_only=True)["train"]["focal_alpha"] == FOCAL_ALPHA == 0.25
+    old = tmp_path / "old"
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "1", "--out", old, "--focal-alpha", "0.75")
+    assert code == 0, err
+    ckpt = torch.load(old / "last.pt", weights_only=True)
+    del ckpt["train"]["focal_alpha"]
+    torch.save(ckpt, old / "last.pt")
+    code, _, err = cli("train", "--data", dataset, "--out", old, "--resume", "--epochs", "2")
+    assert code == 0, err
+    assert torch.load(old / "last.pt", weights_only=True)["train"]["focal_alpha"] == 0.25
+
+
 def test_training_reduces_loss(dataset, tmp_path):
     summary = train(TrainOptions(data=dataset, out=tmp_path / "r", preset="tiny", epochs=6, lr=1e-3,
                                  overrides=SMALL_OVERRIDES, figures=False))
