@@ -1,7 +1,7 @@
 """The paper's Tables II, III and IV regenerated from scratch on synthetic data, over several training seeds.
 
     python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--control-seeds 0] [--threads N] [--quick]
-                                          [--no-table4 | --table4-from OLD_ROBUSTNESS.json]
+                                          [--no-table4 | --table4-from OLD_ROBUSTNESS.json] [--focal-alpha A]
 
 Every option of every command is left at its default (the issue 10 measurement):
 
@@ -22,6 +22,9 @@ value and whether the min reaches it. Writes benchmarks/results/robustness.json 
 robustness.md. Finished steps are kept in --work, so a rerun resumes (delete --work to start
 over). ``--quick``: 80 + 30 frames, copies 1, 1 epoch, one seed, no Table IV latency
 (checks that the script works, in a few minutes; writes WORK/robustness_quick.*, not results/).
+``--focal-alpha A``: the same with ``artuga train --focal-alpha A`` for both models (runs
+``run_*_aA_sS`` beside the default's, results robustness_focalA.*), the measurement behind
+docs/model.md#losses.
 """
 
 from __future__ import annotations
@@ -53,13 +56,20 @@ def artuga(*args: Any, capture: bool = False) -> str:
 
 
 def train(work: Path, data: Path, run: Path, seed: int, preset: str | None, threads: int | None,
-          epochs: int | None) -> dict[str, Any]:
-    """`artuga train` in its own process; returns {seconds, peak_rss_mb} (cached next to the run)."""
+          epochs: int | None, alpha: float | None) -> dict[str, Any]:
+    """`artuga train` in its own process; returns {seconds, peak_rss_mb} (cached next to the run).
+    A cached run trained with another focal alpha than asked (None: train's default) is refused."""
+    from artuga.model.options import FOCAL_ALPHA
+
     stats = run.with_name(run.name + ".train.json")
-    if not (run / "best.pt").is_file() or not stats.is_file():
+    if (run / "best.pt").is_file() and stats.is_file():
+        if (got := _train_args(run / "best.pt")["focal_alpha"]) != (FOCAL_ALPHA if alpha is None else alpha):
+            raise SystemExit(f"{run}: cached run trained with focal alpha {got}; delete it to retrain")
+    else:
         if run.exists():
             shutil.rmtree(run)
         args = ["train", "--data", data, "--out", run, "--seed", seed]
+        args += ["--focal-alpha", alpha] if alpha is not None else []
         args += ["--preset", preset] if preset else []
         args += ["--threads", threads] if threads else []
         args += ["--epochs", epochs] if epochs else []
@@ -224,8 +234,11 @@ def main() -> None:
     ap.add_argument("--control-seeds", default=None,
                     help="training seeds of the plain-ViT control (default: --seeds; fewer saves time)")
     ap.add_argument("--latency-runs", type=int, default=15)
+    ap.add_argument("--focal-alpha", type=float, default=None, help="artuga train --focal-alpha (default: train's)")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
+    tag = "" if a.focal_alpha is None else f"_a{a.focal_alpha:g}"
+    out_name = "robustness" if a.focal_alpha is None else f"robustness_focal{a.focal_alpha:g}"
     seeds = [int(s) for s in a.seeds.split(",")]
     carried = _previous_table4(a.table4_from, a.frames, a.heldout) if a.table4_from else None
     a.no_table4 = a.no_table4 or carried is not None
@@ -261,8 +274,8 @@ def main() -> None:
         for key, preset in models:
             if key == "vit" and s not in control_seeds:
                 continue
-            run = w / f"run_{key}_s{s}"
-            stats = train(w, aug, run, s, preset, a.threads, epochs)
+            run = w / f"run_{key}{tag}_s{s}"
+            stats = train(w, aug, run, s, preset, a.threads, epochs, a.focal_alpha)
             hist = (run / "results.csv").read_text().strip().splitlines()
             training[key].append({"seed": s, "seconds": round(stats["seconds"], 1),
                                   "peak_rss_mb": round(stats["peak_rss_mb"], 1), "epochs": len(hist) - 1})
@@ -286,7 +299,7 @@ def main() -> None:
         "quick": a.quick, "threads": a.threads,
         "defaults": {"fuse": _yaml(w / "dataset" / "dataset.yaml").get("fuse"),
                      "augment": _yaml(w / f"augmented_s{seeds[0]}" / "dataset.yaml").get("augment"),
-                     "train": _train_args(w / f"run_vital_s{seeds[0]}" / "best.pt")},
+                     "train": _train_args(w / f"run_vital{tag}_s{seeds[0]}" / "best.pt")},
         "training": training["vital"],
         "training_max_seconds": max(t["seconds"] for t in training["vital"]),
         "training_max_peak_rss_mb": max(t["peak_rss_mb"] for t in training["vital"]),
@@ -319,12 +332,12 @@ def main() -> None:
     result["machine"] = machine_info()
     result["seconds"] = round(time.perf_counter() - t0, 1)
     if a.quick:  # a check that the script runs, not a result: stays in the work folder
-        path = w / "robustness_quick.json"
+        path = w / f"{out_name}_quick.json"
         path.write_text(json.dumps(result, indent=2) + "\n")
-        (w / "robustness_quick.md").write_text("\n".join(md))
+        (w / f"{out_name}_quick.md").write_text("\n".join(md))
     else:
-        path = write_result("robustness", result)
-        (RESULTS / "robustness.md").write_text("\n".join(md))
+        path = write_result(out_name, result)
+        (RESULTS / f"{out_name}.md").write_text("\n".join(md))
     print("\n".join(md))
     print(f"training: max {result['training_max_seconds']:.0f} s, max peak RSS "
           f"{result['training_max_peak_rss_mb']:.0f} MB; wrote {path}")
@@ -353,9 +366,11 @@ def _yaml(path: Path) -> dict[str, Any]:
 
 def _train_args(ckpt: Path) -> dict[str, Any]:
     from artuga.model.checkpoint import load_checkpoint
+    from artuga.model.options import FOCAL_ALPHA
 
     c = load_checkpoint(ckpt)
-    return {**c["train"], "preset": c["config"]["preset"], "input_size": c["config"]["input_size"]}
+    return {"focal_alpha": FOCAL_ALPHA,  # checkpoints from before --focal-alpha have no key (and used it)
+            **c["train"], "preset": c["config"]["preset"], "input_size": c["config"]["input_size"]}
 
 
 def _all_row(per_seed: list[list[dict[str, Any]]]) -> dict[str, Any]:
