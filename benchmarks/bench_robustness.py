@@ -1,7 +1,8 @@
 """The paper's Tables II, III and IV regenerated from scratch on synthetic data, over several training seeds.
 
     python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--control-seeds 0] [--threads N] [--quick]
-                                          [--no-table4 | --table4-from OLD_ROBUSTNESS.json] [--focal-alpha A]
+                                          [--no-table4 | --table4-from OLD_ROBUSTNESS.json]
+                                          [--focal-alpha A] [--lr-schedule S]
 
 Every option of every command is left at its default (the issue 10 measurement):
 
@@ -22,9 +23,9 @@ value and whether the min reaches it. Writes benchmarks/results/robustness.json 
 robustness.md. Finished steps are kept in --work, so a rerun resumes (delete --work to start
 over). ``--quick``: 80 + 30 frames, copies 1, 1 epoch, one seed, no Table IV latency
 (checks that the script works, in a few minutes; writes WORK/robustness_quick.*, not results/).
-``--focal-alpha A``: the same with ``artuga train --focal-alpha A`` for both models (runs
-``run_*_aA_sS`` beside the default's, results robustness_focalA.*), the measurement behind
-docs/model.md#losses.
+``--focal-alpha A`` / ``--lr-schedule S``: the same with ``artuga train --focal-alpha A`` /
+``--lr-schedule S`` for both models (runs ``run_*_aA_sS`` / ``run_*_S_sS`` beside the default's,
+results robustness_focalA.* / robustness_S.*), the measurements behind docs/model.md#losses.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from machine import RESULTS, machine_info, write_result  # noqa: E402
 
 TRAIN_CAPTURE_SEED, HELDOUT_SEED = 7100, 7101
 KEYS = ("tpr", "tnr", "recall", "f1", "ap50", "ap50_95")  # the paper reports all but TNR
+VARIANT_KEYS = ("focal_alpha", "lr_schedule")  # the train options a run's cache is checked against
 HEADERS = {"tpr": "TPR", "tnr": "TNR", "recall": "Recall", "f1": "F1-Score", "ap50": "AP50", "ap50_95": "AP50:95"}
 
 
@@ -56,20 +58,24 @@ def artuga(*args: Any, capture: bool = False) -> str:
 
 
 def train(work: Path, data: Path, run: Path, seed: int, preset: str | None, threads: int | None,
-          epochs: int | None, alpha: float | None) -> dict[str, Any]:
+          epochs: int | None, variant: dict[str, Any]) -> dict[str, Any]:
     """`artuga train` in its own process; returns {seconds, peak_rss_mb} (cached next to the run).
-    A cached run trained with another focal alpha than asked (None: train's default) is refused."""
-    from artuga.model.options import FOCAL_ALPHA
+    variant: train options asked for ({"focal_alpha": 0.5}, {"lr_schedule": "cosine"}); a cached
+    run trained otherwise (options not in variant: train's defaults) is refused."""
+    from artuga.model.options import TrainOptions
 
     stats = run.with_name(run.name + ".train.json")
     if (run / "best.pt").is_file() and stats.is_file():
-        if (got := _train_args(run / "best.pt")["focal_alpha"]) != (FOCAL_ALPHA if alpha is None else alpha):
-            raise SystemExit(f"{run}: cached run trained with focal alpha {got}; delete it to retrain")
+        got = _train_args(run / "best.pt")
+        for key in VARIANT_KEYS:
+            if got[key] != (want := variant.get(key, getattr(TrainOptions, key))):
+                raise SystemExit(f"{run}: cached run trained with {key} {got[key]}, not {want}; delete it to retrain")
     else:
         if run.exists():
             shutil.rmtree(run)
         args = ["train", "--data", data, "--out", run, "--seed", seed]
-        args += ["--focal-alpha", alpha] if alpha is not None else []
+        for key, value in variant.items():
+            args += ["--" + key.replace("_", "-"), value]
         args += ["--preset", preset] if preset else []
         args += ["--threads", threads] if threads else []
         args += ["--epochs", epochs] if epochs else []
@@ -235,10 +241,13 @@ def main() -> None:
                     help="training seeds of the plain-ViT control (default: --seeds; fewer saves time)")
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--focal-alpha", type=float, default=None, help="artuga train --focal-alpha (default: train's)")
+    ap.add_argument("--lr-schedule", default=None, help="artuga train --lr-schedule (default: train's)")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    tag = "" if a.focal_alpha is None else f"_a{a.focal_alpha:g}"
-    out_name = "robustness" if a.focal_alpha is None else f"robustness_focal{a.focal_alpha:g}"
+    variant = {k: v for k, v in (("focal_alpha", a.focal_alpha), ("lr_schedule", a.lr_schedule)) if v is not None}
+    alpha_tag, schedule_tag = f"{a.focal_alpha:g}" if a.focal_alpha is not None else "", a.lr_schedule or ""
+    tag = (f"_a{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
+    out_name = "robustness" + (f"_focal{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
     seeds = [int(s) for s in a.seeds.split(",")]
     carried = _previous_table4(a.table4_from, a.frames, a.heldout) if a.table4_from else None
     a.no_table4 = a.no_table4 or carried is not None
@@ -275,7 +284,7 @@ def main() -> None:
             if key == "vit" and s not in control_seeds:
                 continue
             run = w / f"run_{key}{tag}_s{s}"
-            stats = train(w, aug, run, s, preset, a.threads, epochs, a.focal_alpha)
+            stats = train(w, aug, run, s, preset, a.threads, epochs, variant)
             hist = (run / "results.csv").read_text().strip().splitlines()
             training[key].append({"seed": s, "seconds": round(stats["seconds"], 1),
                                   "peak_rss_mb": round(stats["peak_rss_mb"], 1), "epochs": len(hist) - 1})
@@ -369,7 +378,7 @@ def _train_args(ckpt: Path) -> dict[str, Any]:
     from artuga.model.options import FOCAL_ALPHA
 
     c = load_checkpoint(ckpt)
-    return {"focal_alpha": FOCAL_ALPHA,  # checkpoints from before --focal-alpha have no key (and used it)
+    return {"focal_alpha": FOCAL_ALPHA, "lr_schedule": "plateau",  # checkpoints from before the options
             **c["train"], "preset": c["config"]["preset"], "input_size": c["config"]["input_size"]}
 
 

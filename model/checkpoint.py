@@ -6,7 +6,7 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts only::
     config      ViTALConfig.to_dict() (preset, input_size, widths, embed_dim, depth, heads, ...)
     channels    dataset.yaml channel order the model was trained on, e.g. [visual, thermal, lidar]
     model       model state dict                   epoch   completed epochs (1-based)
-    optimizer   AdamW state dict                   scheduler  ReduceLROnPlateau state dict
+    optimizer   AdamW state dict                   scheduler  ReduceLROnPlateau or LambdaLR (cosine) state dict
     scaler      GradScaler state dict (CUDA AMP; {} otherwise)
     rng         {"torch": ByteTensor, "cuda": [ByteTensor, ...]}
     best_val_loss, bad_epochs, best_epoch, history (list of results.csv rows), train (options)

@@ -37,7 +37,7 @@ from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss
-from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, FOCAL_ALPHA, TrainOptions
+from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, FOCAL_ALPHA, LR_SCHEDULES, TrainOptions
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vit_plain import build_model
@@ -69,6 +69,8 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
     progress = progress or _plain_progress
     if opts.loss not in BOX_LOSSES:
         raise UsageError(f"--loss must be one of {', '.join(BOX_LOSSES)}, got {opts.loss!r}")
+    if opts.lr_schedule not in LR_SCHEDULES:
+        raise UsageError(f"--lr-schedule must be one of {', '.join(LR_SCHEDULES)}, got {opts.lr_schedule!r}")
     if not (0.0 <= opts.focal_alpha <= 1.0 or opts.focal_alpha == -1.0):
         raise UsageError(f"--focal-alpha must be in [0, 1], or -1 for no weighting (got {opts.focal_alpha!r})")
     if opts.batch < 1 or opts.lr <= 0 or opts.patience < 1:
@@ -84,6 +86,17 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
         return _train(opts, device, ddp, progress)
     finally:
         ddp.close()
+
+
+def _scheduler(optimizer: torch.optim.Optimizer, kind: str, lr_patience: int,
+               epochs: Callable[[], int]) -> Any:
+    """The paper's ReduceLROnPlateau, or a cosine decay stepped once per epoch that reads the run's
+    epoch count when it steps (a resume with more --epochs stretches the rest of the curve)."""
+    if kind == "cosine":
+        return torch.optim.lr_scheduler.LambdaLR(
+            optimizer, lambda e: 0.5 * (1.0 + math.cos(math.pi * min(e, epochs()) / max(epochs(), 1))))
+    return torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="min", factor=0.1, patience=lr_patience,
+                                                      threshold=0.05, min_lr=1e-6)
 
 
 def _resume_data(opts: TrainOptions, ckpt: dict[str, Any], where: Path) -> Path:
@@ -137,9 +150,6 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     model = build_model(cfg).to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
                                   weight_decay=0.01)
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="min", factor=0.1,
-                                                           patience=opts.lr_patience, threshold=0.05,
-                                                           min_lr=1e-6)
     use_amp = opts.amp and device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     history: list[dict[str, Any]] = []
@@ -150,7 +160,11 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                   "focal_alpha": opts.focal_alpha, "w_obj": opts.w_obj,
                   "w_box": opts.w_box,
                   "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
-                  "data": str(data.resolve()), "threads": opts.threads}
+                  "data": str(data.resolve()), "threads": opts.threads, "lr_schedule": opts.lr_schedule}
+    if ckpt is not None:  # the schedule is the run's own: chosen when it started
+        train_args["lr_schedule"] = str(dict(ckpt.get("train", {})).get("lr_schedule", "plateau"))
+    scheduler = _scheduler(optimizer, str(train_args["lr_schedule"]), opts.lr_patience,
+                           lambda: int(train_args["epochs"]))
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
@@ -168,6 +182,9 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
             train_args["epochs"] = opts.epochs
         elif "epochs" in saved:
             train_args["epochs"] = saved["epochs"]
+        if train_args["lr_schedule"] == "cosine":  # the curve at this epoch with the (maybe new) epoch count
+            for group, base, lam in zip(optimizer.param_groups, scheduler.base_lrs, scheduler.lr_lambdas):
+                group["lr"] = base * lam(scheduler.last_epoch)
         start_epoch = int(ckpt["epoch"])
         best_val = float(ckpt.get("best_val_loss", math.inf))
         bad_epochs = int(ckpt.get("bad_epochs", 0))
@@ -248,7 +265,10 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         else:
             val_loss = 0.0
         val_loss = ddp.broadcast([val_loss])[0]
-        scheduler.step(val_loss)
+        if train_args["lr_schedule"] == "plateau":
+            scheduler.step(val_loss)
+        else:
+            scheduler.step()
         improved = val_loss < best_val
         if improved:
             best_val, bad_epochs, best_epoch = val_loss, 0, epoch

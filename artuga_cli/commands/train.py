@@ -80,6 +80,9 @@ def train(
     workers: int = typer.Option(D.workers, "--workers", min=0,
                                 help="DataLoader worker processes (images are in memory)."),
     loss: str = typer.Option(D.loss, "--loss", help="Box loss on positives: ciou, diou or giou."),
+    lr_schedule: str = typer.Option(D.lr_schedule, "--lr-schedule",
+                                    help="plateau (the paper's ReduceLROnPlateau) or cosine (decay over the "
+                                         "epochs); kept by --resume."),
     focal_alpha: float = typer.Option(D.focal_alpha, "--focal-alpha",
                                       help="Focal loss weight of positive samples (negatives 1 - A; -1: no "
                                            "weighting). The paper's 0.25."),
@@ -118,6 +121,7 @@ def train(
         device=device,
         workers=workers,
         loss=loss,
+        lr_schedule=lr_schedule,
         focal_alpha=focal_alpha,
         amp=amp,
         threads=threads,
