@@ -183,7 +183,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         elif "epochs" in saved:
             train_args["epochs"] = saved["epochs"]
         if train_args["lr_schedule"] == "cosine":  # the curve at this epoch with the (maybe new) epoch count
-            for group, base, lam in zip(optimizer.param_groups, scheduler.base_lrs, scheduler.lr_lambdas):
+            for group, base, lam in zip(optimizer.param_groups, scheduler.base_lrs, scheduler.lr_lambdas, strict=True):
                 group["lr"] = base * lam(scheduler.last_epoch)
         start_epoch = int(ckpt["epoch"])
         best_val = float(ckpt.get("best_val_loss", math.inf))
