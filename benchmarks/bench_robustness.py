@@ -244,7 +244,7 @@ def main() -> None:
     ap.add_argument("--lr-schedule", default=None, help="artuga train --lr-schedule (default: train's)")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    variant = {k: v for k, v in (("focal_alpha", a.focal_alpha), ("lr_schedule", a.lr_schedule)) if v is not None}
+    variant = {k: getattr(a, k) for k in VARIANT_KEYS if getattr(a, k) is not None}  # the options asked for
     alpha_tag, schedule_tag = f"{a.focal_alpha:g}" if a.focal_alpha is not None else "", a.lr_schedule or ""
     tag = (f"_a{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
     out_name = "robustness" + (f"_focal{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
@@ -374,12 +374,10 @@ def _yaml(path: Path) -> dict[str, Any]:
 
 
 def _train_args(ckpt: Path) -> dict[str, Any]:
-    from artuga.model.checkpoint import load_checkpoint
-    from artuga.model.options import FOCAL_ALPHA
+    from artuga.model.checkpoint import load_checkpoint, train_args_of
 
     c = load_checkpoint(ckpt)
-    return {"focal_alpha": FOCAL_ALPHA, "lr_schedule": "plateau",  # checkpoints from before the options
-            **c["train"], "preset": c["config"]["preset"], "input_size": c["config"]["input_size"]}
+    return {**train_args_of(c), "preset": c["config"]["preset"], "input_size": c["config"]["input_size"]}
 
 
 def _all_row(per_seed: list[list[dict[str, Any]]]) -> dict[str, Any]:

@@ -77,6 +77,16 @@ def config_of(ckpt: dict[str, Any]) -> ViTALConfig:
     return ViTALConfig.from_dict(ckpt["config"])
 
 
+#: What runs written before `--focal-alpha` and `--lr-schedule` existed trained with (their
+#: checkpoints have no such key): the paper's alpha and scheduler, whatever today's defaults are.
+PRE_OPTION_TRAIN_ARGS: dict[str, Any] = {"focal_alpha": 0.25, "lr_schedule": "plateau"}
+
+
+def train_args_of(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """The training options stored in a checkpoint ("train"), PRE_OPTION_TRAIN_ARGS where missing."""
+    return {**PRE_OPTION_TRAIN_ARGS, **dict(ckpt.get("train", {}))}
+
+
 def model_from_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
                           expect_preset: str | None = None) -> tuple[ViTAL, dict[str, Any]]:
     """(model in eval mode with the checkpoint's weights, checkpoint dict)."""

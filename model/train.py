@@ -32,12 +32,12 @@ import torch
 from artuga.core.console import info, warn
 from artuga.core.errors import DataError, OutputError, UsageError
 from artuga.fusion.thermal import dataset_mapping
-from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint
+from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint, train_args_of
 from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss
-from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, FOCAL_ALPHA, LR_SCHEDULES, TrainOptions
+from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, LR_SCHEDULES, TrainOptions
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vit_plain import build_model
@@ -101,7 +101,7 @@ def _scheduler(optimizer: torch.optim.Optimizer, kind: str, lr_patience: int,
 
 def _resume_data(opts: TrainOptions, ckpt: dict[str, Any], where: Path) -> Path:
     """The dataset a resumed run continues on: its own, unless --data names another and switch_data."""
-    saved = dict(ckpt.get("train", {})).get("data")
+    saved = train_args_of(ckpt).get("data")
     if opts.data is None:
         if saved is None:
             raise DataError("the run does not record its dataset: give --data", where)
@@ -161,8 +161,9 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                   "w_box": opts.w_box,
                   "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
                   "data": str(data.resolve()), "threads": opts.threads, "lr_schedule": opts.lr_schedule}
+    saved = train_args_of(ckpt) if ckpt is not None else {}
     if ckpt is not None:  # the schedule is the run's own: chosen when it started
-        train_args["lr_schedule"] = str(dict(ckpt.get("train", {})).get("lr_schedule", "plateau"))
+        train_args["lr_schedule"] = str(saved["lr_schedule"])
     scheduler = _scheduler(optimizer, str(train_args["lr_schedule"]), opts.lr_patience,
                            lambda: int(train_args["epochs"]))
     if ckpt is not None:
@@ -171,10 +172,9 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         scheduler.load_state_dict(ckpt["scheduler"])
         if use_amp and ckpt.get("scaler"):
             scaler.load_state_dict(ckpt["scaler"])
-        saved = dict(ckpt.get("train", {}))
         train_args.update({k: saved[k] for k in ("seed", "batch", "loss", "w_obj", "w_box", "patience",
                                                   "lr_patience") if k in saved})
-        train_args["focal_alpha"] = float(saved.get("focal_alpha", FOCAL_ALPHA))  # runs before the option: 0.25
+        train_args["focal_alpha"] = float(saved["focal_alpha"])
         if opts.threads is None and saved.get("threads"):  # float sums depend on it: same threads, same bits
             train_args["threads"] = int(saved["threads"])
             torch.set_num_threads(train_args["threads"])
