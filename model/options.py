@@ -22,9 +22,9 @@ FOCAL_ALPHA = 0.25  # the paper's (Lin et al. 2017): the focal loss's weight of 
 #: (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
 DEFAULT_EPOCHS = {"paper": 200, "tiny": 8, "tiny-vit": 8}
 SPLIT_CHOICES = ("train", "val", "test", "all")
-#: plateau: the paper's ReduceLROnPlateau on the validation loss; cosine: lr * (1 + cos(pi e / E)) / 2
-#: after epoch e of E (docs/model.md#training).
-LR_SCHEDULES = ("plateau", "cosine")
+#: cosine (the default): lr * (1 + cos(pi e / E)) / 2 after epoch e of E; plateau: the paper's
+#: ReduceLROnPlateau on the validation loss (docs/model.md#learning-rate-schedule).
+LR_SCHEDULES = ("cosine", "plateau")
 
 
 @dataclass
@@ -44,7 +44,7 @@ class TrainOptions:
     device: str = "auto"
     workers: int = 0
     loss: str = "ciou"
-    lr_schedule: str = "plateau"      # LR_SCHEDULES
+    lr_schedule: str = "cosine"       # LR_SCHEDULES
     focal_alpha: float = FOCAL_ALPHA  # focal loss weight of positives (-1: no weighting)
     w_obj: float = 1.0
     w_box: float = 1.0

@@ -95,11 +95,11 @@ def test_default_focal_alpha_and_checkpoints_from_before_the_option(cli, dataset
 
 
 def test_cosine_lr_schedule_follows_its_formula_and_is_kept_by_resume(cli, dataset, tmp_path):
-    """--lr-schedule cosine: epoch e of E trains at lr (1 + cos(pi (e - 1) / E)) / 2; stored in the
-    checkpoint; a resume without the option keeps it, and with more --epochs stretches the curve."""
+    """--lr-schedule cosine (the default): epoch e of E trains at lr (1 + cos(pi (e - 1) / E)) / 2;
+    stored in the checkpoint; a resume keeps it, and with more --epochs stretches the curve. plateau
+    is kept by a resume too."""
     run = tmp_path / "cos"
-    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--lr", "0.001", "--out", run,
-                       "--lr-schedule", "cosine")
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--lr", "0.001", "--out", run)
     assert code == 0, err
     assert torch.load(run / "last.pt", weights_only=True)["train"]["lr_schedule"] == "cosine"
     assert pd.read_csv(run / "results.csv")["lr"].tolist() == pytest.approx([1e-3, 0.5e-3])
@@ -108,10 +108,15 @@ def test_cosine_lr_schedule_follows_its_formula_and_is_kept_by_resume(cli, datas
     lrs = pd.read_csv(run / "results.csv")["lr"].tolist()
     assert lrs[2:] == pytest.approx([1e-3 * (1 + math.cos(math.pi * e / 4)) / 2 for e in (2, 3)], rel=1e-4)
     assert torch.load(run / "last.pt", weights_only=True)["train"]["lr_schedule"] == "cosine"
-    plateau = tmp_path / "plateau"  # the default: constant until the validation loss stalls
-    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--lr", "0.001", "--out", plateau)
+    plateau = tmp_path / "plateau"  # constant until the validation loss stalls
+    code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--lr", "0.001", "--out", plateau,
+                       "--lr-schedule", "plateau")
     assert code == 0, err
     assert pd.read_csv(plateau / "results.csv")["lr"].tolist() == [1e-3, 1e-3]
+    code, _, err = cli("train", "--data", dataset, "--out", plateau, "--resume", "--epochs", "3")
+    assert code == 0, err
+    assert torch.load(plateau / "last.pt", weights_only=True)["train"]["lr_schedule"] == "plateau"
+    assert pd.read_csv(plateau / "results.csv")["lr"].tolist() == [1e-3, 1e-3, 1e-3]
     code, _, err = cli("train", "--data", dataset, *SMALL, "--out", tmp_path / "bad", "--lr-schedule", "step")
     assert code == 2 and "--lr-schedule" in err and not (tmp_path / "bad").exists()
 

@@ -81,8 +81,8 @@ def train(
                                 help="DataLoader worker processes (images are in memory)."),
     loss: str = typer.Option(D.loss, "--loss", help="Box loss on positives: ciou, diou or giou."),
     lr_schedule: str = typer.Option(D.lr_schedule, "--lr-schedule",
-                                    help="plateau (the paper's ReduceLROnPlateau) or cosine (decay over the "
-                                         "epochs); kept by --resume."),
+                                    help="cosine (decay over the epochs) or plateau (the paper's "
+                                         "ReduceLROnPlateau); kept by --resume."),
     focal_alpha: float = typer.Option(D.focal_alpha, "--focal-alpha",
                                       help="Focal loss weight of positive samples (negatives 1 - A; -1: no "
                                            "weighting). The paper's 0.25."),
