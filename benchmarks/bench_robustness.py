@@ -62,13 +62,14 @@ def train(work: Path, data: Path, run: Path, seed: int, preset: str | None, thre
     """`artuga train` in its own process; returns {seconds, peak_rss_mb} (cached next to the run).
     variant: train options asked for ({"focal_alpha": 0.5}, {"lr_schedule": "cosine"}); a cached
     run trained otherwise (options not in variant: train's defaults) is refused."""
-    from artuga.model.options import TrainOptions
+    from artuga.model.options import TrainOptions, default_lr_schedule
 
     stats = run.with_name(run.name + ".train.json")
     if (run / "best.pt").is_file() and stats.is_file():
         got = _train_args(run / "best.pt")
+        defaults = {"focal_alpha": TrainOptions.focal_alpha, "lr_schedule": default_lr_schedule(got["preset"])}
         for key in VARIANT_KEYS:
-            if got[key] != (want := variant.get(key, getattr(TrainOptions, key))):
+            if got[key] != (want := variant.get(key, defaults[key])):
                 raise SystemExit(f"{run}: cached run trained with {key} {got[key]}, not {want}; delete it to retrain")
     else:
         if run.exists():

@@ -22,9 +22,17 @@ FOCAL_ALPHA = 0.25  # the paper's (Lin et al. 2017): the focal loss's weight of 
 #: (about 6900 augmented images at 96x96) in under 20 minutes on a 2-core CPU.
 DEFAULT_EPOCHS = {"paper": 200, "tiny": 8, "tiny-vit": 8}
 SPLIT_CHOICES = ("train", "val", "test", "all")
-#: cosine (the default): lr * (1 + cos(pi e / E)) / 2 after epoch e of E; plateau: the paper's
-#: ReduceLROnPlateau on the validation loss (docs/model.md#learning-rate-schedule).
+#: cosine: lr * (1 + cos(pi e / E)) / 2 after epoch e of E; plateau: the paper's ReduceLROnPlateau
+#: on the validation loss (docs/model.md#learning-rate-schedule).
 LR_SCHEDULES = ("cosine", "plateau")
+#: Default schedule per preset: the paper's for its 200 epochs; cosine where the preset's few
+#: epochs never reach the plateau scheduler's patience (measured better: docs/model.md).
+DEFAULT_LR_SCHEDULE = {"paper": "plateau", "tiny": "cosine", "tiny-vit": "cosine"}
+
+
+def default_lr_schedule(preset: str) -> str:
+    """The schedule `artuga train` uses for a (resolved) preset without --lr-schedule."""
+    return DEFAULT_LR_SCHEDULE.get(preset, "plateau")
 
 
 @dataclass
@@ -44,7 +52,7 @@ class TrainOptions:
     device: str = "auto"
     workers: int = 0
     loss: str = "ciou"
-    lr_schedule: str = "cosine"       # LR_SCHEDULES
+    lr_schedule: str | None = None   # LR_SCHEDULES; None: DEFAULT_LR_SCHEDULE of the preset, or the resumed run's
     focal_alpha: float = FOCAL_ALPHA  # focal loss weight of positives (-1: no weighting)
     w_obj: float = 1.0
     w_box: float = 1.0

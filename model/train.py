@@ -37,7 +37,7 @@ from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss
-from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, LR_SCHEDULES, TrainOptions
+from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, LR_SCHEDULES, TrainOptions, default_lr_schedule
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vit_plain import build_model
@@ -69,7 +69,7 @@ def train(opts: TrainOptions, progress: ProgressFn | None = None) -> dict[str, A
     progress = progress or _plain_progress
     if opts.loss not in BOX_LOSSES:
         raise UsageError(f"--loss must be one of {', '.join(BOX_LOSSES)}, got {opts.loss!r}")
-    if opts.lr_schedule not in LR_SCHEDULES:
+    if opts.lr_schedule is not None and opts.lr_schedule not in LR_SCHEDULES:
         raise UsageError(f"--lr-schedule must be one of {', '.join(LR_SCHEDULES)}, got {opts.lr_schedule!r}")
     if not (0.0 <= opts.focal_alpha <= 1.0 or opts.focal_alpha == -1.0):
         raise UsageError(f"--focal-alpha must be in [0, 1], or -1 for no weighting (got {opts.focal_alpha!r})")
@@ -160,7 +160,8 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                   "focal_alpha": opts.focal_alpha, "w_obj": opts.w_obj,
                   "w_box": opts.w_box,
                   "epochs": opts.epochs if opts.epochs is not None else DEFAULT_EPOCHS.get(cfg.preset, 200),
-                  "data": str(data.resolve()), "threads": opts.threads, "lr_schedule": opts.lr_schedule}
+                  "data": str(data.resolve()), "threads": opts.threads,
+                  "lr_schedule": opts.lr_schedule or default_lr_schedule(cfg.preset)}
     saved = train_args_of(ckpt) if ckpt is not None else {}
     if ckpt is not None:  # the schedule is the run's own: chosen when it started
         train_args["lr_schedule"] = str(saved["lr_schedule"])

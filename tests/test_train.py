@@ -95,9 +95,9 @@ def test_default_focal_alpha_and_checkpoints_from_before_the_option(cli, dataset
 
 
 def test_cosine_lr_schedule_follows_its_formula_and_is_kept_by_resume(cli, dataset, tmp_path):
-    """--lr-schedule cosine (the default): epoch e of E trains at lr (1 + cos(pi (e - 1) / E)) / 2;
-    stored in the checkpoint; a resume keeps it, and with more --epochs stretches the curve. plateau
-    is kept by a resume too."""
+    """--lr-schedule cosine (the tiny preset's default): epoch e of E trains at lr (1 + cos(pi (e - 1)
+    / E)) / 2; stored in the checkpoint; a resume keeps it, and with more --epochs stretches the
+    curve. plateau (the paper preset's default) is kept by a resume too."""
     run = tmp_path / "cos"
     code, _, err = cli("train", "--data", dataset, *SMALL, "--epochs", "2", "--lr", "0.001", "--out", run)
     assert code == 0, err
@@ -117,6 +117,10 @@ def test_cosine_lr_schedule_follows_its_formula_and_is_kept_by_resume(cli, datas
     assert code == 0, err
     assert torch.load(plateau / "last.pt", weights_only=True)["train"]["lr_schedule"] == "plateau"
     assert pd.read_csv(plateau / "results.csv")["lr"].tolist() == [1e-3, 1e-3, 1e-3]
+    paper = tmp_path / "paper"  # the paper preset (here at the small test sizes) keeps the paper's scheduler
+    code, _, err = cli("train", "--data", dataset, "--preset", "paper", *SMALL[2:], "--epochs", "1", "--out", paper)
+    assert code == 0, err
+    assert torch.load(paper / "last.pt", weights_only=True)["train"]["lr_schedule"] == "plateau"
     code, _, err = cli("train", "--data", dataset, *SMALL, "--out", tmp_path / "bad", "--lr-schedule", "step")
     assert code == 2 and "--lr-schedule" in err and not (tmp_path / "bad").exists()
 

@@ -80,9 +80,10 @@ def train(
     workers: int = typer.Option(D.workers, "--workers", min=0,
                                 help="DataLoader worker processes (images are in memory)."),
     loss: str = typer.Option(D.loss, "--loss", help="Box loss on positives: ciou, diou or giou."),
-    lr_schedule: str = typer.Option(D.lr_schedule, "--lr-schedule",
-                                    help="cosine (decay over the epochs) or plateau (the paper's "
-                                         "ReduceLROnPlateau); kept by --resume."),
+    lr_schedule: str | None = typer.Option(D.lr_schedule, "--lr-schedule",
+                                           help="cosine (decay over the epochs) or plateau (the paper's "
+                                                "ReduceLROnPlateau). Default: cosine for tiny and tiny-vit, "
+                                                "plateau for paper. Kept by --resume."),
     focal_alpha: float = typer.Option(D.focal_alpha, "--focal-alpha",
                                       help="Focal loss weight of positive samples (negatives 1 - A; -1: no "
                                            "weighting). The paper's 0.25."),
