@@ -73,7 +73,7 @@ def assert_json_close(got, want, atol: float = 1e-6, where: str = "") -> None:
         assert isinstance(got, list) and len(got) == len(want), where
         for i, (g, w) in enumerate(zip(got, want, strict=True)):
             assert_json_close(g, w, atol, f"{where}[{i}]")
-    elif isinstance(want, float) and not isinstance(want, bool):
+    elif isinstance(want, float):
         assert isinstance(got, int | float) and abs(got - want) <= atol, f"{where}: {got} != {want}"
     else:
         assert got == want, f"{where}: {got!r} != {want!r}"
