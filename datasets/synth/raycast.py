@@ -23,6 +23,26 @@ def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
+def mat3(a: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``a @ M`` for rows a (N, 3) or (3,) and M (3, 3) -> same shape as a, in a's dtype; M (3,) -> (N,).
+
+    Summed in a fixed order with plain multiplies and adds, so the bytes are the same on every
+    CPU: ``@`` goes to BLAS, whose kernels (chosen per CPU: Zen, SkylakeX, Haswell...) fuse and
+    order the products differently and moved the synthetic clouds by float32 ulps between machines.
+    Column by column on contiguous coordinates: 2.5x BLAS's time, 6x faster than broadcasting.
+    """
+    M = np.asarray(M, a.dtype)
+    if a.ndim == 1:
+        return mat3(a[None], M)[0]
+    x, y, z = np.ascontiguousarray(a.T)
+    if M.ndim == 1:
+        return x * M[0] + y * M[1] + z * M[2]
+    out = np.empty(a.shape, a.dtype)
+    for j in range(3):
+        out[:, j] = x * M[0, j] + y * M[1, j] + z * M[2, j]
+    return out
+
+
 @dataclass(frozen=True)
 class Solid:
     """A clutter object or the pad.
@@ -62,13 +82,13 @@ class Solid:
                 local = np.concatenate(rings + [np.array([[0, 0, s[2]], [0, 0, -s[2]]])])
         cy, sy = np.cos(self.yaw), np.sin(self.yaw)
         R = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-        return local @ R.T + c
+        return mat3(local, R.T) + c
 
 
 def _to_local(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cy, sy = np.cos(solid.yaw), np.sin(solid.yaw)
     R = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]], np.float32)  # local -> world
-    return (o - np.asarray(solid.centre, np.float32)) @ R, d @ R, R
+    return mat3(o - np.asarray(solid.centre, np.float32), R), mat3(d, R), R
 
 
 def intersect(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +153,7 @@ def intersect(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, n
         normal /= np.maximum(np.sqrt(dot3(normal, normal)), EPS)[:, None]
     else:  # pragma: no cover
         raise ValueError(solid.kind)
-    return t, (normal @ R.T).astype(np.float32)
+    return t, mat3(normal, R.T).astype(np.float32)
 
 
 def _slab_candidates(box: Solid, o: np.ndarray, d: np.ndarray) -> np.ndarray:

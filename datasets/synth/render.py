@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3
+from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3, mat3
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.scene import PAD, Scene, sensor_pose, world_to_sensor
 from artuga.datasets.synth.textures import sample
@@ -62,7 +62,7 @@ def _cull(cam: CameraModel, R: np.ndarray, C: np.ndarray, solids: list[Solid]) -
 def cast_camera(scene: Scene, cam: CameraModel, T_visual_cam: np.ndarray) -> tuple[Hits, np.ndarray]:
     """Hits of every pixel ray of ``cam``; also returns the world ray directions (N, 3)."""
     R, C = sensor_pose(scene.pose, T_visual_cam)
-    d = camera_rays(cam) @ R.T.astype(np.float32)
+    d = mat3(camera_rays(cam), R.T)
     solids = [PAD, *scene.solids]
     return cast(C, d, PAD, scene.solids, _cull(cam, R, C, solids)), d
 
@@ -141,7 +141,10 @@ def render_visual(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.
     radiance = albedo * irr[:, None]
     if light.sun > 0:
         refl_dir = 2 * ndots[:, None] * normal - s
-        spec = np.clip(-dot3(refl_dir, d), 0, None) ** 80
+        c = np.clip(-dot3(refl_dir, d), 0, None)
+        for _ in range(4):  # c ** 16 by squaring, then c ** 80 = c ** 16 * (c ** 16) ** 4: plain multiplies
+            c = c * c      # give the same bytes on every CPU, np.power's SIMD kernels do not
+        spec = c * np.square(np.square(c))
         radiance += (gloss * light.sun * lit * spec * 6.0)[:, None]
     luminance = float(np.mean(radiance))
     gain = np.clip(0.32 / max(luminance, 1e-4), 0.3, 14.0) * light.exposure_bias
@@ -179,7 +182,7 @@ def render_thermal(scene: Scene, rig: Rig, rng: np.random.Generator, heater_dk: 
     if len(scene.clutter):
         obj_k = hits.sid[g["obj"]] - OBJECT0
         base = np.array([c.temp_k for c in scene.clutter], np.float32)[obj_k]
-        facing = np.clip(hits.normal[g["obj"]] @ light.sun_dir.astype(np.float32), 0, None)
+        facing = np.clip(mat3(hits.normal[g["obj"]], light.sun_dir), 0, None)
         temp[g["obj"]] = base + 3.0 * light.sun * facing
         emis[g["obj"]] = np.array([c.emissivity for c in scene.clutter], np.float32)[obj_k]
     apparent = emis * temp + (1 - emis) * light.t_sky
@@ -196,7 +199,7 @@ def render_lidar(scene: Scene, rig: Rig, rng: np.random.Generator) -> tuple[np.n
     lid = rig.lidar
     dirs = lid.directions().astype(np.float32)
     R, C = sensor_pose(scene.pose, rig.T_visual_lidar)
-    d = dirs @ R.T.astype(np.float32)
+    d = mat3(dirs, R.T)
     masks: list[np.ndarray | None] = []
     for s in [PAD, *scene.solids]:  # cone culling: rays within the solid's bounding sphere
         v = np.asarray(s.centre) - C

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from artuga.datasets.synth.raycast import Solid
+from artuga.datasets.synth.raycast import Solid, mat3
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.textures import SURFACES, GroundGrid, GroundMaps, ground_maps, noise, paint_decoys
 from artuga.geometry import marker
@@ -52,7 +52,7 @@ def sensor_pose(pose: Pose, T_visual_sensor: np.ndarray) -> tuple[np.ndarray, np
 
 def world_to_sensor(pts: np.ndarray, R: np.ndarray, C: np.ndarray) -> np.ndarray:
     """World points (N, 3) in the frame of a sensor with world rotation R (3, 3) and centre C (3,)."""
-    return (pts - C) @ R
+    return mat3(pts - C, R)
 
 
 @dataclass(frozen=True)
