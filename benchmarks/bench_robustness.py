@@ -1,6 +1,7 @@
 """The paper's Tables II, III and IV regenerated from scratch on synthetic data, over several training seeds.
 
     python benchmarks/bench_robustness.py [--work DIR] [--seeds 0,1,2] [--control-seeds 0] [--threads N] [--quick]
+                                          [--name RESULTS_STEM]
                                           [--no-table4 | --table4-from OLD_ROBUSTNESS.json]
                                           [--focal-alpha A] [--lr-schedule S]
 
@@ -243,12 +244,16 @@ def main() -> None:
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--focal-alpha", type=float, default=None, help="artuga train --focal-alpha (default: train's)")
     ap.add_argument("--lr-schedule", default=None, help="artuga train --lr-schedule (default: train's)")
+    ap.add_argument("--name", default=None,
+                    help="results file stem (default: robustness, with the variant's tag): e.g. a one-seed "
+                         "timing run beside the 3-seed result, --seeds 3 --no-table4 --name robustness_alone_s3")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     variant = {k: getattr(a, k) for k in VARIANT_KEYS if getattr(a, k) is not None}  # the options asked for
     alpha_tag, schedule_tag = f"{a.focal_alpha:g}" if a.focal_alpha is not None else "", a.lr_schedule or ""
     tag = (f"_a{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
-    out_name = "robustness" + (f"_focal{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
+    out_name = a.name or ("robustness" + (f"_focal{alpha_tag}" if alpha_tag else "")
+                          + (f"_{schedule_tag}" if schedule_tag else ""))
     seeds = [int(s) for s in a.seeds.split(",")]
     carried = _previous_table4(a.table4_from, a.frames, a.heldout) if a.table4_from else None
     a.no_table4 = a.no_table4 or carried is not None
