@@ -59,10 +59,11 @@ def artuga(*args: Any, capture: bool = False) -> str:
 
 
 def train(work: Path, data: Path, run: Path, seed: int, preset: str | None, threads: int | None,
-          epochs: int | None, variant: dict[str, Any]) -> dict[str, Any]:
+          epochs: int | None, variant: dict[str, Any], extra: list[str] = ()) -> dict[str, Any]:
     """`artuga train` in its own process; returns {seconds, peak_rss_mb} (cached next to the run).
     variant: train options asked for ({"focal_alpha": 0.5}, {"lr_schedule": "cosine"}); a cached
-    run trained otherwise (options not in variant: train's defaults) is refused."""
+    run trained otherwise (options not in variant: train's defaults) is refused. extra: more
+    `artuga train` arguments, verbatim (part of the run's name, not checked against a cached run)."""
     from artuga.model.options import TrainOptions, default_lr_schedule
 
     stats = run.with_name(run.name + ".train.json")
@@ -81,6 +82,7 @@ def train(work: Path, data: Path, run: Path, seed: int, preset: str | None, thre
         args += ["--preset", preset] if preset else []
         args += ["--threads", threads] if threads else []
         args += ["--epochs", epochs] if epochs else []
+        args += list(extra)
         print("+ artuga", " ".join(map(str, args)), flush=True)
         subprocess.run([sys.executable, "-c", TRAIN_WRAPPER, str(stats), *map(str, args)], check=True)
     return json.loads(stats.read_text())
@@ -244,6 +246,11 @@ def main() -> None:
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--focal-alpha", type=float, default=None, help="artuga train --focal-alpha (default: train's)")
     ap.add_argument("--lr-schedule", default=None, help="artuga train --lr-schedule (default: train's)")
+    ap.add_argument("--capture-seeds", default=f"{TRAIN_CAPTURE_SEED},{HELDOUT_SEED}", metavar="TRAIN,HELDOUT",
+                    help="synth seeds of the two captures: the benchmark's by default; 555,556 are the "
+                         "development captures that screens use (docs/augment.md#choosing-the-defaults)")
+    ap.add_argument("--train-args", default="", help="more `artuga train` arguments for both models, e.g. "
+                    "'--input-size 128' (space separated; they name the runs: run_vital_input-size128_s0)")
     ap.add_argument("--name", default=None,
                     help="results file stem (default: robustness, with the variant's tag): e.g. a one-seed "
                          "timing run beside the 3-seed result, --seeds 3 --no-table4 --name robustness_alone_s3")
@@ -252,6 +259,9 @@ def main() -> None:
     variant = {k: getattr(a, k) for k in VARIANT_KEYS if getattr(a, k) is not None}  # the options asked for
     alpha_tag, schedule_tag = f"{a.focal_alpha:g}" if a.focal_alpha is not None else "", a.lr_schedule or ""
     tag = (f"_a{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
+    extra = a.train_args.split()
+    tag += ("_" + "".join(x.lstrip("-") for x in extra)) if extra else ""
+    train_seed, heldout_seed = (int(x) for x in a.capture_seeds.split(","))
     out_name = a.name or ("robustness" + (f"_focal{alpha_tag}" if alpha_tag else "")
                           + (f"_{schedule_tag}" if schedule_tag else ""))
     seeds = [int(s) for s in a.seeds.split(",")]
@@ -265,7 +275,7 @@ def main() -> None:
     w = a.work
     w.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    for name, n, seed in (("capture", frames, TRAIN_CAPTURE_SEED), ("heldout_capture", heldout_frames, HELDOUT_SEED)):
+    for name, n, seed in (("capture", frames, train_seed), ("heldout_capture", heldout_frames, heldout_seed)):
         if not (w / name / "frames.csv").is_file():
             artuga("synth", "--out", w / name, "--frames", n, "--seed", seed, "--workers", a.workers, "--overwrite")
     if not (w / "dataset" / "labels.csv").is_file() or "split" not in (w / "dataset" / "labels.csv").open().readline():
@@ -290,7 +300,7 @@ def main() -> None:
             if key == "vit" and s not in control_seeds:
                 continue
             run = w / f"run_{key}{tag}_s{s}"
-            stats = train(w, aug, run, s, preset, a.threads, epochs, variant)
+            stats = train(w, aug, run, s, preset, a.threads, epochs, variant, extra)
             hist = (run / "results.csv").read_text().strip().splitlines()
             training[key].append({"seed": s, "seconds": round(stats["seconds"], 1),
                                   "peak_rss_mb": round(stats["peak_rss_mb"], 1), "epochs": len(hist) - 1})
@@ -308,8 +318,9 @@ def main() -> None:
     table3 = summarize(per_seed["vital"]["weather"], PAPER_TABLE_III)
     result: dict[str, Any] = {
         "what": "paper Tables II-IV on synthetic data, every option at its default",
-        "captures": {"train": {"frames": frames, "seed": TRAIN_CAPTURE_SEED},
-                     "heldout": {"frames": heldout_frames, "seed": HELDOUT_SEED}},
+        "captures": {"train": {"frames": frames, "seed": train_seed},
+                     "heldout": {"frames": heldout_frames, "seed": heldout_seed}},
+        "train_args": extra,
         "seeds": seeds, "control_seeds": [] if a.no_table4 else [s for s in seeds if s in control_seeds],
         "quick": a.quick, "threads": a.threads,
         "defaults": {"fuse": _yaml(w / "dataset" / "dataset.yaml").get("fuse"),
