@@ -12,6 +12,26 @@ import math
 import numpy as np
 
 
+def mat3(a: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``a @ M`` for rows a (N, 3) or (3,) and M (3, 3) -> same shape as a, in a's dtype; M (3,) -> (N,).
+
+    Summed in a fixed order with plain multiplies and adds, so the bytes are the same on every
+    CPU: ``@`` goes to BLAS, whose kernels (chosen per CPU: Zen, SkylakeX, Haswell...) fuse and
+    order the products differently and moved the synthetic clouds by float32 ulps between machines.
+    Column by column on contiguous coordinates: 2.5x BLAS's time, 6x faster than broadcasting.
+    """
+    M = np.asarray(M, a.dtype)
+    if a.ndim == 1:
+        return mat3(a[None], M)[0]
+    x, y, z = np.ascontiguousarray(a.T)
+    if M.ndim == 1:
+        return x * M[0] + y * M[1] + z * M[2]
+    out = np.empty(a.shape, a.dtype)
+    for j in range(3):
+        out[:, j] = x * M[0, j] + y * M[1, j] + z * M[2, j]
+    return out
+
+
 def rigid(R: np.ndarray, t: np.ndarray | list[float]) -> np.ndarray:
     """(4, 4) transform from a (3, 3) rotation and a (3,) translation."""
     T = np.eye(4)
@@ -62,7 +82,7 @@ def rotation_xyz(rx_deg: float, ry_deg: float, rz_deg: float) -> np.ndarray:
     Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
+    return mat3(mat3(Rz, Ry), Rx)
 
 
 def rotation_angle_deg(R: np.ndarray) -> float:

@@ -214,17 +214,17 @@ def test_same_seed_same_bytes_with_any_workers(tmp_path):
 def test_same_bytes_with_other_blas_and_simd_kernels(tmp_path):
     """What another CPU would pick: OpenBLAS's plain SSE3 kernel and numpy without AVX2 / AVX-512.
 
-    Images and clouds keep their bytes (synth's ray maths avoid BLAS and np.power). Only
-    calibration.yaml may differ, in the 17th digit of a rig matrix built with a 3x3 product
-    (OpenBLAS's SSE3 kernel has no fused multiply-add; every x86 CPU since 2013 does).
+    Every file keeps its bytes, calibration.yaml included: synth's ray maths and its rig and pose
+    rotations avoid BLAS and np.power (OpenBLAS's SSE3 kernel has no fused multiply-add and sums
+    in another order; it moved the 17th digit of a rig matrix before those went to se3.mat3).
     """
     env = {**os.environ, "OPENBLAS_CORETYPE": "Prescott", "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL X86_V3"}
     for name, e in (("a", os.environ), ("b", env)):
         subprocess.run([sys.executable, "-m", "artuga", "--quiet", "synth", "--frames", "3", "--seed", "5",
                         "--workers", "1", "--out", str(tmp_path / name)], check=True, env=e)
     da, db = _digest(tmp_path / "a"), _digest(tmp_path / "b")
-    data = [k for k in da if k.endswith((".png", ".pcd"))]
-    assert len(data) == 9 and [k for k in data if da[k] != db[k]] == []
+    assert len([k for k in da if k.endswith((".png", ".pcd"))]) == 9
+    assert sorted(da) == sorted(db) and [k for k in da if da[k] != db[k]] == []
 
 
 @pytest.mark.parametrize("value", ["-1", "abc", "0"])

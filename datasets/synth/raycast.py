@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from artuga.geometry.se3 import mat3
 
 SKY, GROUND, PAD_TOP, PAD_SIDE, OBJECT0 = 0, 1, 2, 3, 10
 EPS = 1e-6
@@ -21,26 +22,6 @@ def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if b.ndim == 1:
         return a[:, 0] * b[0] + a[:, 1] * b[1] + a[:, 2] * b[2]
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
-
-
-def mat3(a: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``a @ M`` for rows a (N, 3) or (3,) and M (3, 3) -> same shape as a, in a's dtype; M (3,) -> (N,).
-
-    Summed in a fixed order with plain multiplies and adds, so the bytes are the same on every
-    CPU: ``@`` goes to BLAS, whose kernels (chosen per CPU: Zen, SkylakeX, Haswell...) fuse and
-    order the products differently and moved the synthetic clouds by float32 ulps between machines.
-    Column by column on contiguous coordinates: 2.5x BLAS's time, 6x faster than broadcasting.
-    """
-    M = np.asarray(M, a.dtype)
-    if a.ndim == 1:
-        return mat3(a[None], M)[0]
-    x, y, z = np.ascontiguousarray(a.T)
-    if M.ndim == 1:
-        return x * M[0] + y * M[1] + z * M[2]
-    out = np.empty(a.shape, a.dtype)
-    for j in range(3):
-        out[:, j] = x * M[0, j] + y * M[1, j] + z * M[2, j]
-    return out
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,13 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3, mat3
+from artuga.datasets.synth.raycast import GROUND, OBJECT0, PAD_SIDE, PAD_TOP, SKY, Hits, Solid, cast, dot3
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.scene import PAD, Scene, sensor_pose, world_to_sensor
 from artuga.datasets.synth.textures import sample
 from artuga.geometry import marker
 from artuga.geometry.camera import CameraModel
+from artuga.geometry.se3 import mat3
 
 _RAY_CACHE: dict[tuple, np.ndarray] = {}
 SUN_HEATING_K = 14.0  # temperature rise of a black surface in full sun

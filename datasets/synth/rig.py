@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from artuga.geometry.calibration import Calibration
 from artuga.geometry.camera import CameraModel
-from artuga.geometry.se3 import rigid, rotation_xyz
+from artuga.geometry.se3 import mat3, rigid, rotation_xyz
 
 
 def pinhole(width: int, height: int, hfov_deg: float, dist: list[float],
@@ -77,5 +77,5 @@ def default_rig(visual_size: tuple[int, int] = (720, 540)) -> Rig:
     visual = pinhole(w, h, 45.0, [-0.082, 0.031, 0.0006, -0.0004, 0.0], principal_offset=(3.2, -2.4))
     thermal = pinhole(640, 512, 50.0, [-0.121, 0.052, -0.0008, 0.0005, 0.0], principal_offset=(-4.0, 2.5))
     T_vt = rigid(rotation_xyz(0.6, -0.45, 0.8), [0.062, 0.012, -0.006])
-    T_vl = rigid(rotation_xyz(-0.5, 0.7, 0.35) @ R_CAMERA_FROM_LIDAR_MOUNT, [-0.085, 0.018, 0.032])
+    T_vl = rigid(mat3(rotation_xyz(-0.5, 0.7, 0.35), R_CAMERA_FROM_LIDAR_MOUNT), [-0.085, 0.018, 0.032])
     return Rig(visual, thermal, T_vt, T_vl, LidarModel())

@@ -12,11 +12,11 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from artuga.datasets.synth.raycast import Solid, mat3
+from artuga.datasets.synth.raycast import Solid
 from artuga.datasets.synth.rig import Rig
 from artuga.datasets.synth.textures import SURFACES, GroundGrid, GroundMaps, ground_maps, noise, paint_decoys
 from artuga.geometry import marker
-from artuga.geometry.se3 import rotation_xyz
+from artuga.geometry.se3 import mat3, rotation_xyz
 
 GRID_LIMIT = 6.0  # |x|, |y| of the flight volume (m)
 ALTITUDE_RANGE = (0.5, 8.0)
@@ -38,7 +38,7 @@ class Pose:
 
     def rotation(self) -> np.ndarray:
         """(3, 3) camera-to-world rotation."""
-        return rotation_xyz(0, 0, self.yaw_deg) @ R_NADIR @ rotation_xyz(self.pitch_deg, self.roll_deg, 0)
+        return mat3(mat3(rotation_xyz(0, 0, self.yaw_deg), R_NADIR), rotation_xyz(self.pitch_deg, self.roll_deg, 0))
 
     def centre(self) -> np.ndarray:
         return np.array([self.x, self.y, self.alt])
@@ -47,7 +47,7 @@ class Pose:
 def sensor_pose(pose: Pose, T_visual_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World rotation (3, 3) and centre (3,) of a sensor whose frame maps into the visual frame by T."""
     R_wc = pose.rotation()
-    return R_wc @ T_visual_sensor[:3, :3], R_wc @ T_visual_sensor[:3, 3] + pose.centre()
+    return mat3(R_wc, T_visual_sensor[:3, :3]), mat3(T_visual_sensor[:3, 3], R_wc.T) + pose.centre()
 
 
 def world_to_sensor(pts: np.ndarray, R: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -112,7 +112,7 @@ def sample_lighting(rng: np.random.Generator) -> Lighting:
 
 def ray_to_ground(pose: Pose, rig: Rig, u: float, v: float, z: float = 0.0) -> np.ndarray | None:
     """World point (3,) where the visual pixel (u, v)'s pinhole ray meets the plane at height z (None: upwards)."""
-    d = pose.rotation() @ rig.visual.pinhole_ray(u, v)
+    d = mat3(rig.visual.pinhole_ray(u, v), pose.rotation().T)
     if d[2] > -1e-3:
         return None
     t = (z - pose.alt) / d[2]
@@ -174,7 +174,7 @@ def footprint_grid(pose: Pose, rig: Rig, max_texels: int = 800, margin: float = 
         R, C = sensor_pose(pose, T)
         for u in np.linspace(0, cam.width, 5):
             for v in np.linspace(0, cam.height, 5):
-                d = R @ cam.pinhole_ray(u, v)
+                d = mat3(cam.pinhole_ray(u, v), R.T)
                 d *= 1.08  # distortion widens the corners a little
                 if d[2] < -1e-3:
                     pts.append(C[:2] + (-C[2] / d[2]) * d[:2])
