@@ -4,6 +4,7 @@
                                           [--name RESULTS_STEM]
                                           [--no-table4 | --table4-from OLD_ROBUSTNESS.json]
                                           [--focal-alpha A] [--lr-schedule S]
+                                          [--capture-seeds TRAIN,HELDOUT] [--train-args ARGS] [--augment-args ARGS]
 
 Every option of every command is left at its default (the issue 10 measurement):
 
@@ -44,8 +45,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_train_recipe import TRAIN_WRAPPER  # noqa: E402  (records wall time and peak RSS)
 from machine import RESULTS, machine_info, write_result  # noqa: E402
+from misses import (  # noqa: E402  (the miss analysis)
+    breakdown,
+    condition_signals,
+    heldout_facts,
+    missed_against_found,
+    negative_breakdown,
+    outcomes,
+)
 
 TRAIN_CAPTURE_SEED, HELDOUT_SEED = 7100, 7101
+HEAVY_FOG = "fog90-100"  # the weather row whose misses miss_signal.py looks into
 KEYS = ("tpr", "tnr", "recall", "f1", "ap50", "ap50_95")  # the paper reports all but TNR
 VARIANT_KEYS = ("focal_alpha", "lr_schedule")  # the train options a run's cache is checked against
 HEADERS = {"tpr": "TPR", "tnr": "TNR", "recall": "Recall", "f1": "F1-Score", "ap50": "AP50", "ap50_95": "AP50:95"}
@@ -100,78 +110,6 @@ def evaluate(run: Path, heldout: Path, mode: str, threads: int | None) -> list[d
         args += ["--threads", threads] if threads else []
         cache.write_text(artuga(*args, capture=True))
     return json.loads(cache.read_text())["rows"]
-
-
-def heldout_facts(heldout: Path, capture: Path) -> tuple[Any, Any]:
-    """The held-out frames' truth, positives and negatives, indexed by image.
-
-    Positives: altitude, visible fraction, lighting, heated elements in view and LiDAR returns on
-    the pad (synth's scene.csv), box size, and whether the box shows any heat above the frame
-    (hottest box pixel - frame median of the thermal channel, grey levels). Negatives: intent
-    (out_of_view / covered), lighting and synth's decoys."""
-    import cv2
-    import numpy as np
-    import pandas as pd
-
-    labels = pd.read_csv(heldout / "labels.csv")
-    labels["frame"] = [Path(p).stem for p in labels["image"]]
-    scene = pd.read_csv(capture / "scene.csv", dtype={"frame": str}, keep_default_na=False)
-    frames = pd.read_csv(capture / "frames.csv", dtype={"frame": str})
-    table = labels.merge(scene, on="frame").merge(frames, on="frame").set_index("image")
-    pos, negs = table[table["objectness"] == 1].copy(), table[table["objectness"] == 0]
-    heat = []
-    for image, r in pos.iterrows():
-        t = cv2.imread(str(heldout / image), cv2.IMREAD_UNCHANGED)[..., 1].astype(float)
-        box = t[int(r.ymin):int(np.ceil(r.ymax)), int(r.xmin):int(np.ceil(r.xmax))]
-        heat.append(float(box.max() - np.median(t[t > 0])) if box.size and (t > 0).any() else 0.0)
-    pos["box_heat"] = heat
-    pos["box_side_px"] = np.sqrt((pos["xmax"] - pos["xmin"]) * (pos["ymax"] - pos["ymin"]))  # of the 160 px image
-    return pos, negs
-
-
-def negative_breakdown(rows: Any) -> dict[str, int]:
-    """What a set of held-out negatives shows: a printed look-alike in view, night, a covered marker."""
-    return {"lookalike_in_view": int(rows["decoys"].str.contains("lookalike").sum()),
-            "night": int((rows["lighting"] == "night").sum()),
-            "covered": int((rows["intent"] == "covered").sum())}
-
-
-#: Thermal grey levels above the frame median below which a box shows no heat (ambient mode:
-#: 10 levels = 1.6 K; the heated elements are 15-45 K above the air).
-NO_HEAT_LEVELS = 10
-
-
-def breakdown(rows: Any) -> dict[str, int]:
-    """What a set of held-out positives shows: counts by altitude, visibility, lighting, heat, heated
-    elements in view (0, 1, 2 or more of the five) and box size (sqrt of its area in fused pixels),
-    the fewest LiDAR returns on a pad, the median and the largest box."""
-    return {"visible_under_half": int((rows["visible_fraction"] < 0.5).sum()),
-            "below_3m": int((rows["altitude_m"] < 3).sum()),
-            "above_7m": int((rows["altitude_m"] > 7).sum()),
-            "night": int((rows["lighting"] == "night").sum()),
-            "box_without_heat": int((rows["box_heat"] < NO_HEAT_LEVELS).sum()),
-            "heaters_in_view_0": int((rows["heaters_in_view"] == 0).sum()),
-            "heaters_in_view_1": int((rows["heaters_in_view"] == 1).sum()),
-            "heaters_in_view_2_plus": int((rows["heaters_in_view"] >= 2).sum()),
-            "box_side_under_50px": int((rows["box_side_px"] < 50).sum()),
-            "box_side_px_median": round(float(rows["box_side_px"].median()), 1) if len(rows) else 0.0,
-            "box_side_px_max": round(float(rows["box_side_px"].max()), 1) if len(rows) else 0.0,
-            "lidar_pad_points_min": int(rows["lidar_pad_points"].min()) if len(rows) else 0}
-
-
-def outcomes(run: Path, mode: str, facts: Any, negs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Per row (from eval's predictions): positives scored below 0.5 and negatives scored 0.5 or more,
-    each split by what the frame shows."""
-    import pandas as pd
-
-    missed, passed = {}, {}
-    for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
-        score = pd.read_csv(csv).set_index("image")["score"]
-        miss = facts[score.reindex(facts.index).to_numpy() < 0.5]
-        fp = negs[score.reindex(negs.index).to_numpy() >= 0.5]
-        missed[csv.stem] = {"missed": len(miss), "of": len(facts), **breakdown(miss)}
-        passed[csv.stem] = {"false_positives": len(fp), "of": len(negs), **negative_breakdown(fp)}
-    return missed, passed
 
 
 def summarize(per_seed: list[list[dict[str, Any]]], paper: list[dict[str, Any]] | None) -> list[dict[str, Any]]:
@@ -251,6 +189,8 @@ def main() -> None:
                          "development captures that screens use (docs/augment.md#choosing-the-defaults)")
     ap.add_argument("--train-args", default="", help="more `artuga train` arguments for both models, e.g. "
                     "'--input-size 128' (space separated; they name the runs: run_vital_input-size128_s0)")
+    ap.add_argument("--augment-args", default="", help="more `artuga augment` arguments, e.g. '--fog 50-100' "
+                    "(space separated; they name the augmented folders and the runs: augmented_fog50-100_s0)")
     ap.add_argument("--name", default=None,
                     help="results file stem (default: robustness, with the variant's tag): e.g. a one-seed "
                          "timing run beside the 3-seed result, --seeds 3 --no-table4 --name robustness_alone_s3")
@@ -261,6 +201,9 @@ def main() -> None:
     tag = (f"_a{alpha_tag}" if alpha_tag else "") + (f"_{schedule_tag}" if schedule_tag else "")
     extra = a.train_args.split()
     tag += ("_" + "".join(x.lstrip("-") for x in extra)) if extra else ""
+    aug_extra = a.augment_args.split()
+    aug_tag = ("_" + "".join(x.lstrip("-") for x in aug_extra)) if aug_extra else ""
+    tag = aug_tag + tag
     train_seed, heldout_seed = (int(x) for x in a.capture_seeds.split(","))
     out_name = a.name or ("robustness" + (f"_focal{alpha_tag}" if alpha_tag else "")
                           + (f"_{schedule_tag}" if schedule_tag else ""))
@@ -290,12 +233,15 @@ def main() -> None:
     per_seed: dict[str, dict[str, list[list[dict[str, Any]]]]] = {"vital": {"ablation": [], "weather": []},
                                                                   "vit": {"ablation": [], "weather": []}}
     training: dict[str, list[dict[str, Any]]] = {"vital": [], "vit": []}
+    import pandas as pd
+
+    fog_signals, heavy_fog = None, {}
     models = [("vital", None)] + ([] if a.no_table4 else [("vit", "tiny-vit")])
     for s in seeds:
-        aug = w / f"augmented_s{s}"
+        aug = w / f"augmented{aug_tag}_s{s}"
         if not (aug / "labels.csv").is_file():
             artuga("augment", "--data", w / "dataset", "--out", aug, "--seed", s, "--workers", a.workers,
-                   "--overwrite", *copies)
+                   "--overwrite", *copies, *aug_extra)
         for key, preset in models:
             if key == "vit" and s not in control_seeds:
                 continue
@@ -312,6 +258,13 @@ def main() -> None:
                     row_missed, row_passed = outcomes(run, mode, facts, negs)
                     missed.setdefault(f"s{s}", {}).update(row_missed)
                     passed.setdefault(f"s{s}", {}).update(row_passed)
+            if key == "vital":  # what the heaviest fog leaves of the marker, missed against found
+                if fog_signals is None:
+                    fog_signals = condition_signals(w / "heldout", HEAVY_FOG)
+                scores = pd.read_csv(run / "eval_weather" / "predictions" / "fog_90_100.csv").set_index("image")
+                heavy_fog[f"s{s}"] = got = missed_against_found(fog_signals, scores["score"])
+                alone = pd.read_csv(run / "eval_ablation" / "predictions" / "thermal.csv").set_index("image")
+                got["misses_found_with_thermal_alone"] = int((alone["score"].reindex(list(got["misses"])) >= 0.5).sum())
     from artuga.metrics.paper import PAPER_TABLE_II, PAPER_TABLE_III
 
     table2 = summarize(per_seed["vital"]["ablation"], PAPER_TABLE_II)
@@ -320,11 +273,11 @@ def main() -> None:
         "what": "paper Tables II-IV on synthetic data, every option at its default",
         "captures": {"train": {"frames": frames, "seed": train_seed},
                      "heldout": {"frames": heldout_frames, "seed": heldout_seed}},
-        "train_args": extra,
+        "train_args": extra, "augment_args": aug_extra,
         "seeds": seeds, "control_seeds": [] if a.no_table4 else [s for s in seeds if s in control_seeds],
         "quick": a.quick, "threads": a.threads,
         "defaults": {"fuse": _yaml(w / "dataset" / "dataset.yaml").get("fuse"),
-                     "augment": _yaml(w / f"augmented_s{seeds[0]}" / "dataset.yaml").get("augment"),
+                     "augment": _yaml(w / f"augmented{aug_tag}_s{seeds[0]}" / "dataset.yaml").get("augment"),
                      "train": _train_args(w / f"run_vital{tag}_s{seeds[0]}" / "best.pt")},
         "training": training["vital"],
         "training_max_seconds": max(t["seconds"] for t in training["vital"]),
@@ -337,6 +290,7 @@ def main() -> None:
         "missed_positives": missed,
         "heldout_negatives": {"n": len(negs), **negative_breakdown(negs)},
         "false_positives": passed,
+        "heavy_fog_signal": heavy_fog,
     }
     md = [markdown(table2, "Modality failure (paper Table II), the row names the modalities left on"),
           markdown(table3, "Weather (paper Table III)")]
