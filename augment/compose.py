@@ -22,6 +22,8 @@ from artuga.augment.noise import salt_pepper
 from artuga.augment.photometric import brightness
 
 OpResult = tuple[np.ndarray, np.ndarray, str]
+WEATHER_OPS = ("brightness", "fog")  # what --weather-on restricts
+WEATHER_ON = ("any", "all")  # weather on any copy, or only on copies with every sensor on
 OpFn = Callable[..., OpResult]
 
 # name -> (function, whether it takes the channel order)
@@ -56,13 +58,16 @@ class Pipeline:
 
     steps: tuple[Step, ...] = ()
     channels: tuple[str, ...] = CHANNELS
+    weather_on: str = "any"  # "all": WEATHER_OPS skipped where an activation case switches a sensor off
 
     def __call__(self, image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator,
                  disabled: Sequence[str] = ()) -> tuple[np.ndarray, np.ndarray, list[str]]:
         """image ``(H, W, 3)`` uint8, boxes ``(N, 4)`` -> new image, boxes, names of the ops applied.
 
         ``disabled``: modalities switched off after every step (an activation case,
-        artuga.augment.activation), zeroed as ``artuga eval --disable`` does.
+        artuga.augment.activation), zeroed as ``artuga eval --disable`` does. With
+        ``weather_on="all"`` a copy with ``disabled`` gets no WEATHER_OPS (drawn before the
+        step's probability, so the other copies keep their random numbers).
         """
         out = image
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
@@ -72,6 +77,8 @@ class Pipeline:
                 out, b, desc = random_drop(out, b, rng, step.params["drop"], step.p, self.channels)
                 if desc is not None:
                     applied.append(desc)
+                continue
+            if disabled and self.weather_on == "all" and step.name in WEATHER_OPS:
                 continue
             if step.p <= 0.0 or (step.p < 1.0 and rng.random() >= step.p):
                 continue
@@ -117,6 +124,7 @@ class AugmentConfig:
     fog_p: float = 0.3  # share of the copies that get fog (when fog is set)
     zoom: tuple[float, float] | None = None  # magnification range (>= 1), as if flown lower
     zoom_p: float = 0.3  # share of the copies that are zoomed (when zoom is set)
+    weather_on: str = "any"  # WEATHER_ON: "all" keeps weather to the copies with every sensor on
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
@@ -133,6 +141,8 @@ class AugmentConfig:
             d["activation"] = dict(self.activation)
         if self.zoom is not None:
             d["zoom"], d["zoom_p"] = list(self.zoom), self.zoom_p
+        if self.weather_on != "any":
+            d["weather_on"] = self.weather_on
         return d
 
 
@@ -154,5 +164,7 @@ def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) ->
         steps.append(Step("salt_pepper", 1.0, params={"amount": config.salt_pepper}))
     if config.drop and config.drop_p > 0:
         steps.append(Step("drop", config.drop_p, params={"drop": tuple(config.drop)}))
-    return Pipeline(tuple(steps), tuple(channels))
+    if config.weather_on not in WEATHER_ON:
+        raise ValueError(f"weather_on must be one of {WEATHER_ON}, got {config.weather_on!r}")
+    return Pipeline(tuple(steps), tuple(channels), config.weather_on)
 

@@ -171,3 +171,25 @@ def test_default_weather_is_on_a_share_of_the_copies_and_a_range_alone_on_every_
         assert code == 0, stderr
         share = read_labels(out / "labels.csv", out)["ops"].dropna().str.contains("fog(", regex=False).mean()
         assert abs(share - want) < 0.2 and (share == want if want in (0.0, 1.0) else True), (args, share)
+
+
+def test_weather_on_all_keeps_weather_to_the_copies_with_every_sensor_on(cli, dataset, tmp_path):
+    out = tmp_path / "aug"
+    code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "20", "--fog", "50-90",
+                          "--brightness-p", "1", "--weather-on", "all")
+    assert code == 0, stderr
+    ops = read_labels(out / "labels.csv", out)["ops"].dropna()
+    off = ops.str.contains("drop(", regex=False)
+    assert off.any() and (~off).any()
+    for op in ("fog(", "brightness("):
+        on = ops.str.contains(op, regex=False)
+        assert on[~off].all() and not on[off].any(), op  # p = 1: every all-sensors copy, no other
+    assert yaml.safe_load((out / "dataset.yaml").read_text())["augment"]["weather_on"] == "all"
+    default = tmp_path / "aug_any"
+    code, _, stderr = cli("augment", "--data", dataset, "--out", default, "--copies", "20", "--fog", "50-90")
+    assert code == 0, stderr
+    assert read_labels(default / "labels.csv", default)["ops"].dropna().str.contains(r"fog\(.*drop\(").any()
+    assert "weather_on" not in yaml.safe_load((default / "dataset.yaml").read_text())["augment"]
+    code, _, stderr = cli("augment", "--data", dataset, "--out", tmp_path / "bad", "--weather-on", "some")
+    assert code == 2 and "--weather-on" in stderr and len(stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()

@@ -90,6 +90,9 @@ def augment(
                                     "independently (comma list: visual,thermal,lidar)."),
     drop_p: str = typer.Option("0.2", "--drop-p", metavar="P",
                                  help="Probability of dropping each --drop modality in a copy."),
+    weather_on: str = typer.Option("any", "--weather-on", metavar="any|all",
+                                   help="Which copies may get brightness and fog: any, or only those whose "
+                                   "activation case keeps every sensor on (all)."),
     lidar_encoding: str = typer.Option("auto", "--lidar-encoding",
                                        help="What the LiDAR channel renders (for fog): intensity, range, "
                                        "depth, or auto (dataset.yaml, else intensity)."),
@@ -127,6 +130,10 @@ def augment(
     if lidar_encoding not in (*LIDAR_ENCODINGS, "auto"):
         raise UsageError(f"--lidar-encoding must be one of {', '.join(LIDAR_ENCODINGS)}, auto "
                          f"(got {lidar_encoding!r})")
+    from artuga.augment.compose import WEATHER_ON
+
+    if weather_on not in WEATHER_ON:
+        raise UsageError(f"--weather-on must be one of {', '.join(WEATHER_ON)} (got {weather_on!r})")
     if out is None:
         out = data.with_name(data.name + "_aug") if data.name else Path("dataset_aug")
     if preview is not None:
@@ -134,7 +141,8 @@ def augment(
     config = AugmentConfig(hflip=p_h, vflip=p_v, salt_pepper=p_sp, brightness=bright_range,
                            fog=fog_range, drop=drops, drop_p=p_drop, lidar_encoding=lidar_encoding,
                            activation=None if shares is None else shares_tuple(shares),
-                           brightness_p=p_bright, fog_p=p_fog, zoom=zoom_range, zoom_p=p_zoom)
+                           brightness_p=p_bright, fog_p=p_fog, zoom=zoom_range, zoom_p=p_zoom,
+                           weather_on=weather_on)
 
     from artuga.augment.dataset import augment_dataset
 
