@@ -49,13 +49,13 @@ from misses import (  # noqa: E402  (the miss analysis)
     breakdown,
     condition_signals,
     heldout_facts,
-    missed_against_found,
     negative_breakdown,
     outcomes,
+    weather_report,
 )
 
 TRAIN_CAPTURE_SEED, HELDOUT_SEED = 7100, 7101
-HEAVY_FOG = "fog90-100"  # the weather row whose misses miss_signal.py looks into
+HEAVY_FOG = "fog90-100"  # the weather row whose misses misses.py looks into
 KEYS = ("tpr", "tnr", "recall", "f1", "ap50", "ap50_95")  # the paper reports all but TNR
 VARIANT_KEYS = ("focal_alpha", "lr_schedule")  # the train options a run's cache is checked against
 HEADERS = {"tpr": "TPR", "tnr": "TNR", "recall": "Recall", "f1": "F1-Score", "ap50": "AP50", "ap50_95": "AP50:95"}
@@ -233,8 +233,6 @@ def main() -> None:
     per_seed: dict[str, dict[str, list[list[dict[str, Any]]]]] = {"vital": {"ablation": [], "weather": []},
                                                                   "vit": {"ablation": [], "weather": []}}
     training: dict[str, list[dict[str, Any]]] = {"vital": [], "vit": []}
-    import pandas as pd
-
     fog_signals, heavy_fog = None, {}
     models = [("vital", None)] + ([] if a.no_table4 else [("vit", "tiny-vit")])
     for s in seeds:
@@ -261,10 +259,7 @@ def main() -> None:
             if key == "vital":  # what the heaviest fog leaves of the marker, missed against found
                 if fog_signals is None:
                     fog_signals = condition_signals(w / "heldout", HEAVY_FOG)
-                scores = pd.read_csv(run / "eval_weather" / "predictions" / "fog_90_100.csv").set_index("image")
-                heavy_fog[f"s{s}"] = got = missed_against_found(fog_signals, scores["score"])
-                alone = pd.read_csv(run / "eval_ablation" / "predictions" / "thermal.csv").set_index("image")
-                got["misses_found_with_thermal_alone"] = int((alone["score"].reindex(list(got["misses"])) >= 0.5).sum())
+                heavy_fog[f"s{s}"] = weather_report(run, fog_signals, HEAVY_FOG)
     from artuga.metrics.paper import PAPER_TABLE_II, PAPER_TABLE_III
 
     table2 = summarize(per_seed["vital"]["ablation"], PAPER_TABLE_II)

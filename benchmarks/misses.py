@@ -84,14 +84,26 @@ def breakdown(rows: Any) -> dict[str, int]:
             "lidar_pad_points_min": int(rows["lidar_pad_points"].min()) if len(rows) else 0}
 
 
+def scores_of(csv: Path) -> Any:
+    """The score per image (a Series indexed by image) of one of eval's predictions/<row>.csv."""
+    import pandas as pd
+
+    return pd.read_csv(csv).set_index("image")["score"]
+
+
+def weather_condition(weather: str) -> Any:
+    """The evaluation Condition of weather key ``weather`` (e.g. 'fog90-100'; its slug names the CSV)."""
+    from artuga.model.evaluation.conditions import weather_conditions
+
+    return next(c for c in weather_conditions() if c.weather == weather)
+
+
 def outcomes(run: Path, mode: str, facts: Any, negs: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     """Per row (from eval's predictions): positives scored below 0.5 and negatives scored 0.5 or more,
     each split by what the frame shows."""
-    import pandas as pd
-
     missed, passed = {}, {}
     for csv in sorted((run / f"eval_{mode}" / "predictions").glob("*.csv")):
-        score = pd.read_csv(csv).set_index("image")["score"]
+        score = scores_of(csv)
         miss = facts[score.reindex(facts.index).to_numpy() < 0.5]
         fp = negs[score.reindex(negs.index).to_numpy() >= 0.5]
         missed[csv.stem] = {"missed": len(miss), "of": len(facts), **breakdown(miss)}
@@ -108,7 +120,9 @@ def box_signals(clean: Any, seen: Any, box: Any, channels: list[str]) -> dict[st
 
     x0, y0 = max(int(box[0]), 0), max(int(box[1]), 0)
     x1, y1 = int(np.ceil(box[2])), int(np.ceil(box[3]))
-    li, ti, vi = (channels.index(c) for c in ("lidar", "thermal", "visual"))
+    from artuga.augment.channels import channel_index
+
+    li, ti, vi = (channel_index(channels, c) for c in ("lidar", "thermal", "visual"))
     crop, clean_crop = seen[y0:y1, x0:x1], clean[y0:y1, x0:x1]
     clean_returns = clean_crop[..., li] > 0
     thermal = seen[..., ti].astype(np.float64)
@@ -124,10 +138,10 @@ def condition_signals(heldout: Path, weather: str, seed: int = 0) -> Any:
     (a key of artuga.augment.CONDITIONS, e.g. 'fog90-100'): a DataFrame indexed by image."""
     import numpy as np
     import pandas as pd
-    from artuga.model.evaluation.conditions import condition_images, load_split, weather_conditions
+    from artuga.model.evaluation.conditions import condition_images, load_split
 
     ev = load_split(heldout, "all")
-    cond = next(c for c in weather_conditions() if c.weather == weather)
+    cond = weather_condition(weather)
     rows = np.flatnonzero(ev.labels["objectness"].to_numpy() == 1)
     seen = condition_images(ev, cond, seed, cond.rng_index, rows=rows.tolist())
     boxes = ev.labels[["xmin", "ymin", "xmax", "ymax"]].to_numpy(dtype=np.float64)
@@ -150,20 +164,24 @@ def missed_against_found(signals: Any, scores: Any) -> dict[str, Any]:
             "misses": {img: {k: round(float(v), 2) for k, v in r.items()} for img, r in m.iterrows()}}
 
 
-def main() -> None:
-    import pandas as pd
+def weather_report(run: Path, signals: Any, weather: str) -> dict[str, Any]:
+    """:func:`missed_against_found` for ``run``'s predictions under ``weather`` (``signals`` from
+    :func:`condition_signals`), and how many of those misses the same model finds with thermal alone."""
+    got = missed_against_found(signals, scores_of(run / "eval_weather" / "predictions"
+                                                  / f"{weather_condition(weather).slug}.csv"))
+    alone = scores_of(run / "eval_ablation" / "predictions" / "thermal.csv")
+    got["misses_found_with_thermal_alone"] = int((alone.reindex(list(got["misses"])) >= 0.5).sum())
+    return got
 
+
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("heldout", type=Path)
-    ap.add_argument("run", type=Path, help="a run folder with eval_weather/predictions/*.csv")
+    ap.add_argument("run", type=Path, help="a run folder with eval_weather/ and eval_ablation/ predictions")
     ap.add_argument("weather", help="condition key, e.g. fog90-100")
     ap.add_argument("--seed", type=int, default=0, help="the eval --seed the predictions came from")
     a = ap.parse_args()
-    from artuga.model.evaluation.conditions import weather_conditions
-
-    slug = next(c for c in weather_conditions() if c.weather == a.weather).slug
-    scores = pd.read_csv(a.run / "eval_weather" / "predictions" / f"{slug}.csv").set_index("image")["score"]
-    print(json.dumps(missed_against_found(condition_signals(a.heldout, a.weather, a.seed), scores), indent=1))
+    print(json.dumps(weather_report(a.run, condition_signals(a.heldout, a.weather, a.seed), a.weather), indent=1))
 
 
 if __name__ == "__main__":
