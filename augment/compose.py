@@ -111,20 +111,20 @@ class AugmentConfig:
     hflip: float = 0.5
     vflip: float = 0.5
     salt_pepper: float = 0.002
-    # weather on a share of the copies (docs/augment.md#choosing-the-defaults): the paper's Table III
-    # conditions span bright/dark 10-90 % and fog 10-100 %
+    # weather only on the copies with every sensor on (docs/augment.md#choosing-the-defaults): the
+    # paper's Table III brightness span (bright/dark 10-90 %) on a share of them, fog 50-100 % on all
     brightness: tuple[float, float] | None = (-90.0, 90.0)  # signed percent
-    fog: tuple[float, float] | None = (10.0, 100.0)  # percent
+    fog: tuple[float, float] | None = (50.0, 100.0)  # percent
     drop: tuple[str, ...] = ()
     drop_p: float = 0.0
     lidar_encoding: str = "intensity"
     # modality activation cases (artuga.augment.activation): (case, share) per case, None = off
     activation: tuple[tuple[str, float], ...] | None = shares_tuple(DEFAULT_SHARES)
     brightness_p: float = 0.3  # share of the copies that get a brightness change (when brightness is set)
-    fog_p: float = 0.3  # share of the copies that get fog (when fog is set)
+    fog_p: float = 1.0  # share of the copies that get fog (when fog is set)
     zoom: tuple[float, float] | None = None  # magnification range (>= 1), as if flown lower
     zoom_p: float = 0.3  # share of the copies that are zoomed (when zoom is set)
-    weather_on: str = "any"  # WEATHER_ON: "all" keeps weather to the copies with every sensor on
+    weather_on: str = "all"  # WEATHER_ON: "all" keeps weather to the copies with every sensor on
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"hflip": self.hflip, "vflip": self.vflip, "salt_pepper": self.salt_pepper,
@@ -141,7 +141,7 @@ class AugmentConfig:
             d["activation"] = dict(self.activation)
         if self.zoom is not None:
             d["zoom"], d["zoom_p"] = list(self.zoom), self.zoom_p
-        if self.weather_on != "any":
+        if self.weather_on != "any":  # absent means "any", the rule of every dataset made before it
             d["weather_on"] = self.weather_on
         return d
 
@@ -166,5 +166,8 @@ def build_pipeline(config: AugmentConfig, channels: Sequence[str] = CHANNELS) ->
         steps.append(Step("drop", config.drop_p, params={"drop": tuple(config.drop)}))
     if config.weather_on not in WEATHER_ON:
         raise ValueError(f"weather_on must be one of {WEATHER_ON}, got {config.weather_on!r}")
+    if config.weather_on == "all" and config.drop and config.drop_p > 0:
+        # drop is drawn after the weather, so it cannot keep weather off the copies it zeroes
+        raise ValueError("weather_on 'all' works with the activation cases, not with drop: give weather_on 'any'")
     return Pipeline(tuple(steps), tuple(channels), config.weather_on)
 

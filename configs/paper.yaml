@@ -1,7 +1,7 @@
 # The paper's recipe on synthetic data: 914 frames, split 80/10/10, augmentation growing the
 # dataset about 7.5x with augment's defaults (flips, salt-and-pepper, the paper's modality
-# activation cases and weather on a share of the copies: docs/augment.md), `artuga train
-# --preset tiny` with its defaults, evaluated on a separately simulated held-out capture
+# activation cases, fog and brightness on the copies with every sensor on: docs/augment.md),
+# `artuga train --preset tiny` with its defaults, evaluated on a separately simulated held-out capture
 # (Tables II and III: ablation, weather).
 #   artuga pipeline configs/paper.yaml --out paper
 frames: 914

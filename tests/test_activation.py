@@ -90,6 +90,7 @@ def test_activation_off_and_drop_are_the_old_behaviour(cli, dataset, tmp_path):
     (["--activation", "T=0"], "positive share"),
     (["--activation", "T=abc"], "CASE=SHARE"),
     (["--activation", "T=1", "--drop", "lidar"], "give one"),
+    (["--drop", "lidar", "--weather-on", "all"], "--weather-on all"),
 ])
 def test_bad_activation_is_a_usage_error(cli, dataset, tmp_path, args, needle):
     out = tmp_path / "aug"
@@ -155,19 +156,26 @@ def test_a_disabled_channel_in_training_equals_eval_and_predict_disable(cli, dat
                                    rtol=0, atol=1e-5)
 
 
-def test_default_weather_is_on_a_share_of_the_copies_and_a_range_alone_on_every_copy(cli, dataset, tmp_path):
+def test_default_weather_is_fog_on_every_all_sensor_copy_and_brightness_on_a_share(cli, dataset, tmp_path):
     out = tmp_path / "aug"
     code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "30")
     assert code == 0, stderr
     ops = read_labels(out / "labels.csv", out)["ops"].dropna()
-    fog = ops.str.contains("fog(", regex=False).mean()
-    bright = ops.str.contains("brightness(", regex=False).mean()
-    assert 0.2 < fog < 0.4 and 0.2 < bright < 0.4  # 0.3 each, drawn per copy
+    off = ops.str.contains("drop(", regex=False)  # a sensor switched off by the copy's activation case
+    fog = ops.str.contains("fog(", regex=False)
+    bright = ops.str.contains("brightness(", regex=False)
+    assert off.any() and (~off).any()
+    assert fog[~off].all() and not fog[off].any() and not bright[off].any()  # weather_on all, fog_p 1
+    assert 0.15 < bright[~off].mean() < 0.45  # 0.3 of the all-sensor copies, drawn per copy
+    strengths = ops[fog].str.extract(r"fog\(([0-9.]+)%\)")[0].astype(float)
+    assert strengths.between(50, 100).all()
     augment = yaml.safe_load((out / "dataset.yaml").read_text())["augment"]
-    assert augment["fog"] == [10.0, 100.0] and augment["fog_p"] == 0.3 and augment["brightness"] == [-90.0, 90.0]
+    assert augment["fog"] == [50.0, 100.0] and "fog_p" not in augment and augment["weather_on"] == "all"
+    assert augment["brightness"] == [-90.0, 90.0] and augment["brightness_p"] == 0.3
     for args, want in ((["--fog", "50-90"], 1.0), (["--fog", "50-90", "--fog-p", "0.5"], 0.5), (["--fog", "off"], 0.0)):
         out = tmp_path / f"aug{len(args)}{want}"
-        code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "10", *args)
+        code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "10", "--weather-on", "any",
+                              *args)
         assert code == 0, stderr
         share = read_labels(out / "labels.csv", out)["ops"].dropna().str.contains("fog(", regex=False).mean()
         assert abs(share - want) < 0.2 and (share == want if want in (0.0, 1.0) else True), (args, share)
@@ -186,10 +194,22 @@ def test_weather_on_all_keeps_weather_to_the_copies_with_every_sensor_on(cli, da
         assert on[~off].all() and not on[off].any(), op  # p = 1: every all-sensors copy, no other
     assert yaml.safe_load((out / "dataset.yaml").read_text())["augment"]["weather_on"] == "all"
     default = tmp_path / "aug_any"
-    code, _, stderr = cli("augment", "--data", dataset, "--out", default, "--copies", "20", "--fog", "50-90")
+    code, _, stderr = cli("augment", "--data", dataset, "--out", default, "--copies", "20", "--fog", "50-90",
+                          "--weather-on", "any")
     assert code == 0, stderr
     assert read_labels(default / "labels.csv", default)["ops"].dropna().str.contains(r"fog\(.*drop\(").any()
     assert "weather_on" not in yaml.safe_load((default / "dataset.yaml").read_text())["augment"]
     code, _, stderr = cli("augment", "--data", dataset, "--out", tmp_path / "bad", "--weather-on", "some")
     assert code == 2 and "--weather-on" in stderr and len(stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad").exists()
+
+
+def test_drop_keeps_weather_on_any_copy(cli, dataset, tmp_path):
+    """--drop is drawn after the weather, so without --weather-on it means any (and is recorded as before)."""
+    out = tmp_path / "aug"
+    code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "20", "--fog", "50-90",
+                          "--drop", "visual,lidar", "--drop-p", "0.5")
+    assert code == 0, stderr
+    ops = read_labels(out / "labels.csv", out)["ops"].dropna()
+    assert ops.str.contains("fog(", regex=False).all() and ops.str.contains(r"fog\(.*drop\(").any()
+    assert "weather_on" not in yaml.safe_load((out / "dataset.yaml").read_text())["augment"]

@@ -162,7 +162,9 @@ def test_default_copies_grow_about_7_5x_and_default_folders(cli, dataset, tmp_pa
     assert code == 0, stderr
     res = pd.read_csv(tmp_path / "dataset_aug" / "labels.csv")
     assert len(res) == round(10 * 6890 / 914)
-    assert res["ops"].dropna().str.contains("fog(", regex=False).all()
+    ops = res["ops"].dropna()
+    off = ops.str.contains("drop(", regex=False)  # weather_on all: no fog where a sensor is off
+    assert ops[~off].str.contains("fog(", regex=False).all() and not ops[off].str.contains("fog(", regex=False).any()
     monkeypatch.chdir(tmp_path / "dataset")
     code, _, stderr = cli("augment", "--fog", "50-90")
     assert code == 1 and "dataset.yaml" in stderr and "not found" in stderr

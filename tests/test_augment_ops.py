@@ -109,7 +109,7 @@ def test_negatives_stay_negative_through_every_op():
     empty = np.zeros((0, 4))
     pipe = build_pipeline(AugmentConfig(hflip=1.0, vflip=1.0, salt_pepper=0.01, brightness=(-50, 50),
                                         fog=(10, 90), drop=("lidar",), drop_p=1.0, brightness_p=1.0, fog_p=1.0,
-                                        zoom=(1.5, 2.0), zoom_p=1.0))
+                                        zoom=(1.5, 2.0), zoom_p=1.0, weather_on="any"))
     _, nb, ops = pipe(img, neg, np.random.default_rng(0))
     assert np.isnan(nb).all() and nb.shape == (1, 4)
     assert ops[:2] == ["hflip", "vflip"] and ops[2].startswith("zoom x")

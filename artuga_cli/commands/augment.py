@@ -15,9 +15,10 @@ appended).
 
 Defaults (docs/augment.md): the paper's hflip 0.5, vflip 0.5, salt-and-pepper 0.002 and enough \
 copies of each training image that the dataset grows 6890/914 = 7.54x; the paper's modality \
-activation cases (each copy keeps one non-empty set of sensors on); brightness -90..+90 % and \
-fog 10-100 % each on 30 % of the copies. --activation off --brightness off --fog off is the \
-paper's text alone. Val and test images are copied unchanged.
+activation cases (each copy keeps one non-empty set of sensors on); on the copies that keep \
+every sensor on, fog 50-100 % and on 30 % of them brightness -90..+90 % (--weather-on any \
+spreads weather over every copy). --activation off --brightness off --fog off is the paper's \
+text alone. Val and test images are copied unchanged.
 
 Examples:
 
@@ -90,9 +91,10 @@ def augment(
                                     "independently (comma list: visual,thermal,lidar)."),
     drop_p: str = typer.Option("0.2", "--drop-p", metavar="P",
                                  help="Probability of dropping each --drop modality in a copy."),
-    weather_on: str = typer.Option("any", "--weather-on", metavar="any|all",
-                                   help="Which copies may get brightness and fog: any, or only those whose "
-                                   "activation case keeps every sensor on (all)."),
+    weather_on: str | None = typer.Option(None, "--weather-on", metavar="any|all",
+                                          help="Which copies may get brightness and fog: any, or only those "
+                                          "whose activation case keeps every sensor on (default: all; any "
+                                          "with --drop)."),
     lidar_encoding: str = typer.Option("auto", "--lidar-encoding",
                                        help="What the LiDAR channel renders (for fog): intensity, range, "
                                        "depth, or auto (dataset.yaml, else intensity)."),
@@ -132,8 +134,13 @@ def augment(
                          f"(got {lidar_encoding!r})")
     from artuga.augment.compose import WEATHER_ON
 
+    if weather_on is None:  # --drop is drawn after the weather, so only "any" applies to it
+        weather_on = "any" if drops else D.weather_on
     if weather_on not in WEATHER_ON:
         raise UsageError(f"--weather-on must be one of {', '.join(WEATHER_ON)} (got {weather_on!r})")
+    if weather_on == "all" and drops:
+        raise UsageError("--weather-on all works with the activation cases, not with --drop: "
+                         "give --weather-on any or leave it out")
     if out is None:
         out = data.with_name(data.name + "_aug") if data.name else Path("dataset_aug")
     if preview is not None:
