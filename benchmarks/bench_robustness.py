@@ -16,9 +16,9 @@ Every option of every command is left at its default (the issue 10 measurement):
    wall time and peak RSS of the training process recorded),
 4. ``artuga eval --model best.pt --data HELDOUT --split all --ablation`` (Table II) and
    ``--weather`` (Table III), ``--json``,
-5. Table IV: the plain-ViT control (``--preset tiny-vit``, the same recipe, data and epochs)
-   for each seed, and batch-1 CPU latency of ViTAL, the plain ViT and ViT-B/16 (``artuga bench``'s
-   measurement) at 3x160x160 and at the training input size.
+5. Table IV: the plain-ViT control (``--preset tiny-vit``, the same recipe, data and epochs,
+   or ``--control-epochs`` for an equal-time comparison) for each seed, and batch-1 CPU latency
+   of ViTAL, the plain ViT and ViT-B/16 (``artuga bench``'s measurement) at 3x160x160 and at the training input size.
 
 Per row: mean and min over the seeds of TPR, recall, F1, AP50, AP50:95, next to the paper's
 value and whether the min reaches it. Writes benchmarks/results/robustness.json and
@@ -181,6 +181,9 @@ def main() -> None:
                          "with that run's date and machine (only when it used the same captures)")
     ap.add_argument("--control-seeds", default=None,
                     help="training seeds of the plain-ViT control (default: --seeds; fewer saves time)")
+    ap.add_argument("--control-epochs", type=int, default=None, metavar="N",
+                    help="train the plain-ViT control for N epochs (default: ViTAL's), e.g. for equal "
+                         "training time; names its runs run_vit_eN_s0")
     ap.add_argument("--latency-runs", type=int, default=15)
     ap.add_argument("--focal-alpha", type=float, default=None, help="artuga train --focal-alpha (default: train's)")
     ap.add_argument("--lr-schedule", default=None, help="artuga train --lr-schedule (default: train's)")
@@ -243,8 +246,11 @@ def main() -> None:
         for key, preset in models:
             if key == "vit" and s not in control_seeds:
                 continue
-            run = w / f"run_{key}{tag}_s{s}"
-            stats = train(w, aug, run, s, preset, a.threads, epochs, variant, extra)
+            run_epochs, run_tag = epochs, tag
+            if key == "vit" and a.control_epochs is not None and not a.quick:
+                run_epochs, run_tag = a.control_epochs, f"{tag}_e{a.control_epochs}"
+            run = w / f"run_{key}{run_tag}_s{s}"
+            stats = train(w, aug, run, s, preset, a.threads, run_epochs, variant, extra)
             hist = (run / "results.csv").read_text().strip().splitlines()
             training[key].append({"seed": s, "seconds": round(stats["seconds"], 1),
                                   "peak_rss_mb": round(stats["peak_rss_mb"], 1), "epochs": len(hist) - 1})
@@ -270,6 +276,7 @@ def main() -> None:
                      "heldout": {"frames": heldout_frames, "seed": heldout_seed}},
         "train_args": extra, "augment_args": aug_extra,
         "seeds": seeds, "control_seeds": [] if a.no_table4 else [s for s in seeds if s in control_seeds],
+        "control_epochs": a.control_epochs,
         "quick": a.quick, "threads": a.threads,
         "defaults": {"fuse": _yaml(w / "dataset" / "dataset.yaml").get("fuse"),
                      "augment": _yaml(w / f"augmented{aug_tag}_s{seeds[0]}" / "dataset.yaml").get("augment"),
@@ -291,7 +298,8 @@ def main() -> None:
           markdown(table3, "Weather (paper Table III)")]
     if not a.no_table4:
         t4 = {"vital": _all_row(per_seed["vital"]["ablation"]), "vit": _all_row(per_seed["vit"]["ablation"]),
-              "training_vit": training["vit"], "vital_seeds": seeds, "vit_seeds": result["control_seeds"]}
+              "training_vit": training["vit"], "vital_seeds": seeds, "vit_seeds": result["control_seeds"],
+              "vit_epochs": a.control_epochs}
         if not a.quick:
             size = result["defaults"]["train"].get("input_size")
             t4["latency"] = [latency(result["defaults"]["train"]["preset"], size, a.latency_runs),
@@ -362,7 +370,8 @@ def _table4_md(t4: dict[str, Any]) -> str:
              f"{t4.get('vital_seeds')}, plain ViT {t4.get('vit_seeds')}); parameters and batch-1"
              " eager latency on this CPU with random weights", "",
              "| Model | F1-Score | AP50 | AP50:95 | parameters | latency (ms) |", "|:---|---:|---:|---:|---:|---:|"]
-    for key, label, i in (("vital", "ViTAL", 0), ("vit", "plain ViT, patch 8 (`tiny-vit`)", 1)):
+    vit_label = "plain ViT, patch 8 (`tiny-vit`)" + (f", {t4['vit_epochs']} epochs" if t4.get("vit_epochs") else "")
+    for key, label, i in (("vital", "ViTAL", 0), ("vit", vit_label, 1)):
         r = t4[key]
         cells = " | ".join(f"{r[f'{k}_mean']:.2f} ({r[f'{k}_min']:.2f})" for k in ("f1", "ap50", "ap50_95"))
         size = f" at {lat[i]['input_size']} px" if len(lat) > i else ""
