@@ -193,23 +193,16 @@ def test_weather_on_all_keeps_weather_to_the_copies_with_every_sensor_on(cli, da
         on = ops.str.contains(op, regex=False)
         assert on[~off].all() and not on[off].any(), op  # p = 1: every all-sensors copy, no other
     assert yaml.safe_load((out / "dataset.yaml").read_text())["augment"]["weather_on"] == "all"
-    default = tmp_path / "aug_any"
-    code, _, stderr = cli("augment", "--data", dataset, "--out", default, "--copies", "20", "--fog", "50-90",
-                          "--weather-on", "any")
-    assert code == 0, stderr
-    assert read_labels(default / "labels.csv", default)["ops"].dropna().str.contains(r"fog\(.*drop\(").any()
-    assert "weather_on" not in yaml.safe_load((default / "dataset.yaml").read_text())["augment"]
+    # weather on any copy: asked for, or --drop's default (its drop is drawn after the weather);
+    # recorded as before weather_on existed
+    for name, args in (("any", ["--weather-on", "any"]), ("drop", ["--drop", "visual,lidar", "--drop-p", "0.5"])):
+        out = tmp_path / f"aug_{name}"
+        code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "20", "--fog", "50-90", *args)
+        assert code == 0, stderr
+        ops = read_labels(out / "labels.csv", out)["ops"].dropna()
+        assert ops.str.contains("fog(", regex=False).all() and ops.str.contains(r"fog\(.*drop\(").any(), name
+        assert "weather_on" not in yaml.safe_load((out / "dataset.yaml").read_text())["augment"], name
     code, _, stderr = cli("augment", "--data", dataset, "--out", tmp_path / "bad", "--weather-on", "some")
     assert code == 2 and "--weather-on" in stderr and len(stderr.strip().splitlines()) == 1
     assert not (tmp_path / "bad").exists()
 
-
-def test_drop_keeps_weather_on_any_copy(cli, dataset, tmp_path):
-    """--drop is drawn after the weather, so without --weather-on it means any (and is recorded as before)."""
-    out = tmp_path / "aug"
-    code, _, stderr = cli("augment", "--data", dataset, "--out", out, "--copies", "20", "--fog", "50-90",
-                          "--drop", "visual,lidar", "--drop-p", "0.5")
-    assert code == 0, stderr
-    ops = read_labels(out / "labels.csv", out)["ops"].dropna()
-    assert ops.str.contains("fog(", regex=False).all() and ops.str.contains(r"fog\(.*drop\(").any()
-    assert "weather_on" not in yaml.safe_load((out / "dataset.yaml").read_text())["augment"]
