@@ -13,55 +13,74 @@ commands.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import re
 import sys
 import traceback
+from typing import Any
 
-import click
 import typer
 
 try:  # typer >= 0.16 vendors its own copy of click
     from typer._click import exceptions as _typer_click
 except ImportError:  # pragma: no cover - older typer uses click itself
-    _typer_click = click.exceptions
-from artuga import __version__
+    from click import exceptions as _typer_click
 from artuga.core.console import err_console, is_debug, set_flags
 from artuga.core.errors import ArtugaError
 from artuga.core.workers import Terminated, die_with_parent_from_env, raise_on_sigterm
-from artuga.dialect import DialectGroup
+from artuga.lazy_commands import Entry, LazyGroup
 
-# Command modules in pipeline order; each defines ``register(app)``.
-COMMAND_MODULES = [
-    "artuga.commands.synth",
-    "artuga.commands.ingest",
-    "artuga.commands.split",
-    "artuga.commands.calibrate",
-    "artuga.commands.project",
-    "artuga.commands.fuse",
-    "artuga.commands.annotate",
-    "artuga.commands.stats",
-    "artuga.commands.augment",
-    "artuga.commands.train",
-    "artuga.commands.predict",
-    "artuga.commands.eval",
-    "artuga.commands.bench",
-    "artuga.commands.export",
-    "artuga.commands.land",
-    "artuga.commands.pipeline",
-    "artuga.commands.view",
-]
+#: The root commands in the order --help lists them: name -> (the module whose ``register(app)``
+#: adds it, its one-line help). A module is imported when its command is used (artuga.lazy_commands).
+COMMANDS = {
+    "synth": Entry("artuga.commands.synth", "Simulate a raw capture: visual/thermal PNGs, LiDAR PCDs, "
+                   "calibration.yaml, ground truth."),
+    "ingest": Entry("artuga.commands.ingest", "Convert ROS 1 / ROS 2 bags (visual, thermal and LiDAR topics) "
+                    "into a capture, synchronised by header stamp."),
+    "split": Entry("artuga.commands.split", "Assign a stratified (by objectness) train/val/test split; "
+                   "augmented copies follow their source."),
+    "project": Entry("artuga.commands.project", "Project a LiDAR cloud into the visual (or thermal) camera "
+                     "and render it as an image."),
+    "fuse": Entry("artuga.commands.fuse", "Fuse a raw capture into 3-channel images (visual, thermal "
+                  "registered, LiDAR projected) + labels.csv."),
+    "stats": Entry("artuga.commands.stats", "Statistics of a dataset or a capture."),
+    "augment": Entry("artuga.commands.augment", "Augment a fused dataset: originals plus augmented copies of "
+                     "each training image."),
+    "train": Entry("artuga.commands.train", "Train the ViTAL detector (paper recipe) -> runs/train/NAME."),
+    "predict": Entry("artuga.commands.predict", "Predict one box and objectness score per image "
+                     "(image,score,xmin,ymin,xmax,ymax in pixels)."),
+    "eval": Entry("artuga.commands.eval", "Evaluate detections: TPR, TNR, recall, precision, F1, AP50, "
+                  "AP50:95 (docs/metrics.md), or COCO's 12 stats."),
+    "bench": Entry("artuga.commands.bench", "Benchmark on this machine's CPU: ViTAL vs ViT-B/16, PyTorch eager "
+                   "and ONNX Runtime."),
+    "export": Entry("artuga.commands.export", "Export a trained ViTAL to ONNX."),
+    "pipeline": Entry("artuga.commands.pipeline", "Run synth -> fuse -> split -> augment -> train -> eval "
+                      "(+ablation, weather) -> export -> land -> report."),
+    "report": Entry("artuga.commands.pipeline", "Rebuild DIR/report.html from a pipeline's outputs (DIR: the "
+                    "positional folder or --out)."),
+    "view": Entry("artuga.commands.view", "A capture or a fused dataset in Foxglove: an MCAP file, a live "
+                  "view, or both."),
+    "calibrate": Entry("artuga.commands.calibrate", "Calibration files (calibration.yaml, "
+                       "docs/formats.md#calibration): import from KITTI / ROS / PJLab, export to OpenCV, solve "
+                       "camera intrinsics from chessboard views."),
+    "annotate": Entry("artuga.commands.annotate", "Label captures from the marker's visual, thermal and LiDAR "
+                      "signatures, review the labels in a page, apply a person's edits, and move labels to and "
+                      "from COCO, YOLO, Pascal VOC and Label Studio."),
+    "land": Entry("artuga.commands.land", "DQN lander: train, sim, replay detections."),
+}
 
 
 class _Interrupted(BaseException):
     """Ctrl-C inside a command, on its way to :func:`_run` (which prints the "interrupted" line)."""
 
 
-class _RootGroup(DialectGroup):  # DialectGroup: flags show no <bool> type (artuga.dialect)
-    """The root command. typer turns a KeyboardInterrupt that leaves a command into exit code 130
-    without a word; here it leaves as :class:`_Interrupted`, which typer lets pass."""
+class _RootGroup(LazyGroup):  # a DialectGroup: flags show no <bool> type (artuga.dialect)
+    """The root command: its commands are imported when used. typer turns a KeyboardInterrupt that
+    leaves a command into exit code 130 without a word; here it leaves as :class:`_Interrupted`,
+    which typer lets pass."""
 
-    def invoke(self, ctx: click.Context) -> object:  # type: ignore[override]
+    table = COMMANDS
+
+    def invoke(self, ctx: Any) -> object:
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt as exc:
@@ -83,6 +102,8 @@ app = typer.Typer(
 
 def _version(value: bool) -> None:
     if value:
+        from artuga import __version__
+
         typer.echo(f"artuga {__version__}")
         raise typer.Exit()
 
@@ -94,9 +115,6 @@ def _root(
 ) -> None:
     """Multimodal landing-marker toolkit."""
 
-
-for _name in COMMAND_MODULES:
-    importlib.import_module(_name).register(app)
 
 _GLOBAL_FLAGS = {"--debug": "debug", "--quiet": "quiet", "-q": "quiet"}
 
@@ -115,11 +133,12 @@ def _split_global_flags(args: list[str]) -> tuple[list[str], dict[str, bool]]:
     return rest, flags
 
 
-_EXIT = tuple({click.exceptions.Exit, typer.Exit})
-_USAGE = tuple({click.UsageError, _typer_click.UsageError})
-_NO_ARGS_HELP = tuple({getattr(click.exceptions, "NoArgsIsHelpError", _typer_click.NoArgsIsHelpError),
-                       getattr(_typer_click, "NoArgsIsHelpError", click.UsageError)})
-_ABORT = tuple({click.Abort, typer.Abort})
+def _caught(kind: str) -> tuple[type[BaseException], ...]:
+    """The exceptions named ``kind`` (Exit, UsageError, NoArgsIsHelpError, Abort) of typer's click and,
+    once something imported it, of click itself (commands raise click.UsageError). Looked up when an
+    exception is on its way out: `artuga --help` does not import click (a tenth of a second)."""
+    modules = [_typer_click, typer] + ([sys.modules["click"].exceptions] if "click" in sys.modules else [])
+    return tuple({getattr(m, kind) for m in modules if hasattr(m, kind)})
 
 
 def _one_line(text: str) -> str:
@@ -166,17 +185,17 @@ def _run(argv: list[str]) -> int:
     try:
         result = command.main(args=args, prog_name="artuga", standalone_mode=False)
         code = result if isinstance(result, int) else 0
-    except _EXIT as exc:
+    except _caught("Exit") as exc:
         code = getattr(exc, "exit_code", 0)
-    except _NO_ARGS_HELP as exc:
+    except _caught("NoArgsIsHelpError") as exc:
         if exc.ctx is not None:
             err_console.print(exc.ctx.get_help(), markup=False)
         code = 2
-    except _USAGE as exc:
+    except _caught("UsageError") as exc:
         where = exc.ctx.command_path if getattr(exc, "ctx", None) is not None else "artuga"
         err_console.print(f"{where}: error: {_one_line(exc.format_message())}", markup=False, soft_wrap=True)
         code = 2
-    except _ABORT:
+    except _caught("Abort"):
         err_console.print("artuga: aborted", markup=False)
         code = 130
     except (KeyboardInterrupt, _Interrupted):

@@ -1,0 +1,70 @@
+"""The root group imports a command's module only when the command is used (artuga.lazy_commands)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import typer
+from artuga.app import COMMANDS, app, run
+from artuga.lazy_commands import registered_app, summary_of
+from typer.main import get_group
+
+
+def fresh_root():
+    """A root group of its own: which commands it has looked up is its own (``commands.loaded``)."""
+    return typer.main.get_command(app)
+
+
+def test_the_root_table_says_what_the_modules_register():
+    root = fresh_root()
+    for module in {entry.module for entry in COMMANDS.values()}:
+        names = set(get_group(registered_app(module)).commands)
+        assert names == {name for name, entry in COMMANDS.items() if entry.module == module}, module
+    assert list(root.commands) == list(COMMANDS)
+    for name, entry in COMMANDS.items():
+        command = root.commands[name]
+        assert summary_of(command) == entry.summary, name
+        assert not command.hidden and not command.deprecated, name
+        assert not getattr(command, "rich_help_panel", None), name  # the stand-ins are in the one panel
+
+
+def test_the_root_help_looks_up_no_command(capsys):
+    root = fresh_root()
+    assert root.main(["--help"], prog_name="artuga", standalone_mode=False) == 0
+    assert root.commands.loaded == {}
+    out = capsys.readouterr().out
+    assert all(name in out for name in COMMANDS)
+    assert "Simulate a raw capture" in out and "DQN lander: train, sim, replay detections." in out
+
+
+def test_a_command_help_looks_up_that_command_only(capsys):
+    root = fresh_root()
+    assert root.main(["split", "--help"], prog_name="artuga", standalone_mode=False) == 0
+    assert set(root.commands.loaded) == {"split"}
+    assert "--ratios" in capsys.readouterr().out
+
+
+def test_completing_a_command_name_looks_up_none():
+    root = fresh_root()
+    ctx = root.make_context("artuga", [], resilient_parsing=True)
+    items = root.shell_complete(ctx, "s")
+    assert [item.value for item in items] == ["synth", "split", "stats"]
+    assert items[0].help.startswith("Simulate a raw capture")  # the table's help, shortened
+    assert root.commands.loaded == {}
+
+
+def test_a_mistyped_command_is_suggested_without_importing(capsys):
+    assert run(["synht"]) == 2
+    assert capsys.readouterr().err.strip() == "artuga: error: No such command 'synht'. Did you mean 'synth'?"
+
+
+@pytest.mark.slow
+def test_the_root_help_imports_no_command_module_nor_click():
+    code = ("import sys; from artuga.app import run; code = run(['--help']); "
+            "left = sorted(m for m in sys.modules if m.startswith('artuga.commands') or m == 'importlib.metadata' "
+            "or m.split('.')[0] in ('click', 'numpy', 'torch')); print(code, left, file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stderr.strip().endswith("0 []"), done.stderr[-500:]
+    assert "synth" in done.stdout and "land" in done.stdout
