@@ -26,7 +26,7 @@ from artuga.augment.compose import AugmentConfig, Pipeline, build_pipeline
 from artuga.augment.fog import LIDAR_ENCODINGS
 from artuga.core.errors import DataError, UsageError
 from artuga.core.io import atomic_dir
-from artuga.core.workers import available_cores, worker_pool
+from artuga.core.workers import available_cores, runs_in_process, worker_pool
 from artuga.datasets.fused import DatasetInfo, read_dataset_info, read_image, write_dataset_info
 from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, resolve_image, write_labels
 
@@ -191,7 +191,7 @@ def augment_dataset(data: str | Path, out: str | Path, config: AugmentConfig, co
 def _run(tasks: list[_Task], root: str, pipeline: Pipeline, seed: int, workers: int,
          progress: Progress | None) -> list[list[tuple[str, list[float], str]]]:
     bar: Progress = progress if progress is not None else (lambda it, total: iter(it))
-    if workers <= 1 or len(tasks) < 2:
+    if not tasks or runs_in_process(min(workers, len(tasks))):
         return [_process(t, root, pipeline, seed) for t in bar(tasks, len(tasks))]
     size = max(1, min(32, len(tasks) // (workers * 4) or 1))
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]

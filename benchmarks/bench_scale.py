@@ -8,9 +8,9 @@ fuse and augment run as whole commands (`artuga ... --json`, each in its own pro
 local cluster of W CPUs (no ``--ray-address``) when its first pool opens, so the cluster's start-up
 is in both figures: frames/s over the command's wall time (Python start-up included) and over the
 command's own seconds (its --json ``seconds``: from reading the input to the last file). The ratio is Ray's
-frames/s over local's at the same workers (below 1: Ray is slower). With ``--workers 1`` fuse and
-augment make no pool under either executor (the frames run in the command's process), so those rows
-measure the command, not Ray's tasks.
+frames/s over local's at the same workers (below 1: Ray is slower). With ``--workers 1`` local runs the
+frames in the command's own process (no pool) and Ray runs them as tasks on its 1-CPU cluster, so the
+Ray row at 1 worker is Ray's cost over no pool at all.
 
 Ingest: ``--recordings`` small ROS 1 bags (six 320x240 synth frames each, rosbags' writers, as the
 ingest tests write them), ingested as one ``artuga ingest --bags-from`` command (local, 2 workers)
@@ -61,7 +61,7 @@ def executor_rows(name: str, frames: int, make: Callable[[str, int], tuple[float
         rows.append({"command": name, "executor": executor, "workers": workers, "frames": frames,
                      "wall_s": round(wall, 2), "seconds": round(seconds, 2),
                      "fps_wall": round(frames / wall, 2), "fps_own": round(frames / seconds, 2),
-                     "pool": workers > 1})
+                     "pool": workers > 1 or executor == "ray"})
         print(f"{name} {executor} x{workers}: {wall:.1f} s wall, {seconds:.1f} s own", flush=True)
     local = {r["workers"]: r for r in rows if r["executor"] == "local"}
     for r in rows:

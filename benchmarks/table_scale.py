@@ -21,7 +21,8 @@ def scale_body(r: Result) -> str:
                         [[i["recordings"], i["frames"], num(i["fleet_wall_s"], 1), num(i["separate_wall_s"], 1),
                           num(i["speedup"])]])
     return out + (f"\nRay {r['ray_version']}; each Ray command starts its own local cluster when its first pool "
-                  f"opens (the start-up is in both times); with 1 worker no pool is made (pool: no). The fleet "
+                  f"opens (the start-up is in both times); pool: whether the frames went through a pool (local with 1 "
+                  f"worker runs them in the command's own process). The fleet "
                   f"command ran {i['fleet_workers']} workers. Conditions: {r['conditions']}.\n")
 
 

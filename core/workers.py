@@ -12,7 +12,9 @@
   exception (SIGTERM, Ctrl-C, a failed frame).
 - :func:`use_executor`: which backend runs the pools opened inside a block: ``local`` (the process
   pool above) or ``ray`` (artuga.core.ray_pool: Ray tasks, on a cluster or a local one this process
-  starts). The per-frame code does not know which: it opens :func:`worker_pool` and calls ``map``.
+  starts). The per-frame code does not know which: it opens :func:`worker_pool` and calls ``map``,
+  unless :func:`runs_in_process` says one local worker does the work in this process (under Ray
+  the work always goes through the pool, one worker included).
 - :func:`raise_on_sigterm`: turn SIGTERM into :class:`Terminated` in the main thread, so
   ``finally`` blocks (temporary folders, pools) run before the process exits with 143.
 - :func:`interruptible`: a block (a forward or backward pass) that SIGTERM ends at once, with
@@ -104,6 +106,13 @@ def worker_pool(workers: int, initializer: Callable[..., Any] | None = None, ini
 
 
 _EXECUTOR: dict[str, Any] = {"session": None}  # the RaySession of the use_executor block in effect
+
+
+def runs_in_process(workers: int) -> bool:
+    """Whether work for ``workers`` workers runs in this process, with no :func:`worker_pool`: one
+    local worker or none. Never inside a :func:`use_executor` block for Ray: there the work always
+    goes through a Ray pool, one worker's too (so a one-worker Ray run measures Ray)."""
+    return workers <= 1 and _EXECUTOR["session"] is None
 
 
 def _ray_pool(workers: int, initializer: Callable[..., Any] | None, initargs: tuple[Any, ...]) -> Iterator[Any]:

@@ -154,14 +154,14 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
     """
     import contextlib
 
-    from artuga.core.workers import worker_pool
+    from artuga.core.workers import runs_in_process, worker_pool
 
     results: list[FrameResult] = []
     finished = {frame: plane for frame, _, plane in jobs if plane is not None}
     since = 0
     with contextlib.ExitStack() as stack:
         stack.callback(_remove_partials, out / "images")  # runs after the pool is gone
-        if workers <= 1:
+        if runs_in_process(workers):
             _init_worker(calib, str(root), str(out), config)
             stream: Any = map(_work, jobs)
         else:

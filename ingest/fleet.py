@@ -99,9 +99,10 @@ def _ingest_one(job: tuple[str, str, str, IngestOptions]) -> dict[str, Any]:
 
 def _run(jobs: list[tuple[str, str, str, IngestOptions]], workers: int,
          bar: Callable[[Iterable[Any], int], Iterable[Any]]) -> list[dict[str, Any]]:
-    if workers <= 1 or len(jobs) < 2:
+    from artuga.core.workers import runs_in_process, worker_pool
+
+    if not jobs or runs_in_process(min(workers, len(jobs))):
         return [_ingest_one(j) for j in bar(jobs, len(jobs))]
-    from artuga.core.workers import worker_pool
 
     with worker_pool(min(workers, len(jobs)), start_method="spawn", single_threaded=True) as pool:
         return list(bar(pool.map(_ingest_one, jobs), len(jobs)))

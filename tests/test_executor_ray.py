@@ -112,6 +112,30 @@ def test_synth_fuse_augment_on_ray_are_the_local_bytes(cli, cluster, local_runs,
     assert tree_digest(tmp_path / "aug") == tree_digest(local_runs / "aug")
 
 
+@needs_ray
+def test_under_ray_one_worker_still_goes_through_the_pool():
+    from artuga.core.workers import runs_in_process, use_executor
+
+    assert runs_in_process(1) and not runs_in_process(2)
+    with use_executor("ray", workers=1):  # connects only when a pool opens: none here
+        assert not runs_in_process(1)
+    assert runs_in_process(1)
+
+
+@pytest.mark.slow
+@needs_ray
+def test_one_ray_worker_renders_on_ray_not_in_the_driver(cli, cluster, local_runs, tmp_path):
+    from artuga.datasets.synth import generate
+
+    generate._WORKER.clear()  # what the process that renders the frames sets up
+    _ok(cli, *SYNTH, "--out", tmp_path / "local", "--workers", "1")
+    assert generate._WORKER, "one local worker renders in this process"
+    generate._WORKER.clear()
+    _ok(cli, *SYNTH, "--out", tmp_path / "capture", "--workers", "1", "--executor", "ray", "--ray-address", cluster)
+    assert generate._WORKER == {}, "--executor ray --workers 1 rendered the frames in the driver"
+    assert tree_digest(tmp_path / "capture") == tree_digest(local_runs / "capture")
+
+
 @pytest.mark.slow
 @needs_ray
 def test_annotate_auto_on_ray_is_the_local_bytes(cli, cluster, local_runs, tmp_path):

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from artuga.core.errors import UsageError
 from artuga.core.io import atomic_dir, write_text_atomic
-from artuga.core.workers import worker_pool
+from artuga.core.workers import runs_in_process, worker_pool
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name, write_table
 from artuga.datasets.pcd import pcd_bytes
 from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration, sample_calibration_scene
@@ -133,7 +133,7 @@ def _work(task: tuple[int, str]) -> dict[str, Any]:
 
 
 def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: Path) -> Iterator[dict[str, Any]]:
-    if workers <= 1:
+    if runs_in_process(workers):
         _init_worker(config.seed, config.visual_size, str(root))
         for t in tasks:
             yield _work(t)
