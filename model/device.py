@@ -89,6 +89,16 @@ class Distributed:
         dist.all_reduce(t)
         return [float(v) for v in t.cpu().tolist()]
 
+    def gather(self, values: list[float]) -> list[list[float]]:
+        """Every rank's ``values``, indexed by rank (one all-reduce)."""
+        if not self.enabled:
+            return [values]
+        k = len(values)
+        flat = [0.0] * (k * self.world)
+        flat[self.rank * k:(self.rank + 1) * k] = values
+        flat = self.all_sum(flat)
+        return [flat[r * k:(r + 1) * k] for r in range(self.world)]
+
     def wrap(self, model: torch.nn.Module) -> torch.nn.Module:
         """``model`` in DistributedDataParallel under torchrun, else itself."""
         if not self.enabled:

@@ -15,7 +15,10 @@ loss for paper.
 ``--resume`` reloads last.pt and continues exactly: the shuffling of epoch e depends only on
 (seed, e), dropout draws on the saved torch RNG state, so on CPU 2 epochs straight and
 1 epoch + resume 1 epoch give the same weights. Several processes (``torchrun``) train with
-DistributedDataParallel and a DistributedSampler; rank 0 validates and writes.
+DistributedDataParallel on global batches of ``batch x WORLD_SIZE`` split into per-rank shares,
+with synced BatchNorm, global-batch dropout masks and loss normalisers
+(artuga.model.distributed), so they equal one process at that batch within float noise;
+rank 0 validates and writes.
 
 SIGTERM (also the one a dying parent sends, ARTUGA_DIE_WITH_PARENT) ends a batch or the
 validation pass at once (``artuga.core.workers.interruptible``: they write nothing); anywhere
@@ -45,15 +48,15 @@ from artuga.fusion.thermal import dataset_mapping
 from artuga.model.checkpoint import config_of, load_checkpoint, save_checkpoint, train_args_of
 from artuga.model.data import FusedDataset, check_training_data
 from artuga.model.device import Distributed, autocast, pick_device, rng_state, set_rng_state
+from artuga.model.distributed import StepShare, prepare_model, rank_loader
 from artuga.model.inference import Detections, forward
-from artuga.model.losses import BOX_LOSSES, detection_loss
+from artuga.model.losses import BOX_LOSSES, detection_loss, detection_loss_share
 from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, LR_SCHEDULES, TrainOptions, default_lr_schedule
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
 from artuga.model.vit_plain import build_model
 from artuga.model.vital import ViTALConfig, count_parameters, preset_config
 from torch.utils.data import DataLoader, RandomSampler
-from torch.utils.data.distributed import DistributedSampler
 
 __all__ = ["DEFAULT_EPOCHS", "RESULTS_COLUMNS", "TrainOptions", "train"]
 
@@ -158,6 +161,9 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
 
     torch.manual_seed(opts.seed)
     model = build_model(cfg).to(device)
+    share = StepShare()  # this rank's part of each global batch (several ranks only)
+    if ddp.enabled:
+        prepare_model(model, share)
     optimizer = torch.optim.AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
                                   weight_decay=0.01)
     use_amp = opts.amp and device.type == "cuda"
@@ -230,14 +236,11 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
         gen = torch.Generator()
         gen.manual_seed(seed * 1_000_003 + epoch)
         if ddp.enabled:
-            sampler: Any = DistributedSampler(train_ds, num_replicas=ddp.world, rank=ddp.rank, shuffle=True,
-                                              seed=seed)
-            sampler.set_epoch(epoch)
+            loader = rank_loader(train_ds, batch, ddp.world, ddp.rank, gen, opts.workers, device.type == "cuda")
         else:
-            sampler = RandomSampler(train_ds, generator=gen)
-        loader = DataLoader(train_ds, batch_size=batch, sampler=sampler, num_workers=opts.workers,
-                            generator=gen, pin_memory=device.type == "cuda",
-                            persistent_workers=False)
+            loader = DataLoader(train_ds, batch_size=batch, sampler=RandomSampler(train_ds, generator=gen),
+                                num_workers=opts.workers, generator=gen, pin_memory=device.type == "cuda",
+                                persistent_workers=False)
         net.train()
         sums = np.zeros(3)
         seen = 0
@@ -247,20 +250,28 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
                 x = x.to(device, non_blocking=True)
                 t_obj = t_obj.to(device)
                 t_box = t_box.to(device)
+                if ddp.enabled:
+                    counts = ddp.gather([float(x.shape[0]), float((t_obj > 0.5).sum())])
+                    share.update([c[0] for c in counts], [c[1] for c in counts], ddp.rank)
                 with autocast(device, use_amp):
                     obj, box = net(x)
-                parts = detection_loss(obj.float(), box.float(), t_obj, t_box, kind, w_obj, w_box, alpha)
+                if ddp.enabled:  # DDP averages the ranks' gradients: world x each share sums to the batch's
+                    parts = detection_loss_share(obj.float(), box.float(), t_obj, t_box, share.total,
+                                                 share.positives, kind, w_obj, w_box, alpha)
+                    loss = parts.total * ddp.world
+                else:
+                    parts = detection_loss(obj.float(), box.float(), t_obj, t_box, kind, w_obj, w_box, alpha)
+                    loss = parts.total
                 optimizer.zero_grad(set_to_none=True)
-                scaler.scale(parts.total).backward()
+                scaler.scale(loss).backward()
                 scaler.step(optimizer)
                 scaler.update()
-            n = x.shape[0]
+            n = share.total if ddp.enabled else x.shape[0]  # the images of the (global) batch
             sums += n * np.array([parts.total.item(), parts.obj.item(), parts.box.item()])
             seen += n
         train_parts = sums / max(seen, 1)
-        if ddp.enabled:
-            *total, count = ddp.all_sum([*sums, seen])
-            train_parts = np.array(total) / count
+        if ddp.enabled:  # each rank's parts are its shares of the batch losses: they sum to them
+            train_parts = np.array(ddp.all_sum(list(sums))) / max(seen, 1)
 
         row: dict[str, Any] = {}
         if ddp.main:
