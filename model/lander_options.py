@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 
 LEAVE_RULES = ("previous", "zero")
 RESOLUTIONS = (1.0, 0.5, 0.25)  # grid resolutions of the paper (m)
+DEFAULT_BRIDGE = 3  # decisions in a row the state filter's prediction may stand in for a detection (tracker.py)
 
 
 @dataclass(frozen=True)

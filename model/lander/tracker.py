@@ -24,8 +24,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from artuga.model.lander_options import DEFAULT_BRIDGE, FlightOptions
 
-DEFAULT_BRIDGE = 3
+__all__ = ["DEFAULT_BRIDGE", "FilterOptions", "StateFilter"]
 
 
 @dataclass(frozen=True)
@@ -33,7 +34,7 @@ class FilterOptions:
     bridge: int = DEFAULT_BRIDGE  # decisions in a row a prediction may stand in for a detection
     measurement_m: float = 0.1  # std of a detection's state (m), per axis
     drift_m: float = 0.05  # std of the motion odometry misses between decisions (m), per axis
-    noise_m: float = 0.025  # std of one odometry reading (m): the simulator's position-sensor noise
+    noise_m: float = FlightOptions.noise_m  # std of one odometry reading (m): the simulator's position-sensor noise
 
 
 class StateFilter:
