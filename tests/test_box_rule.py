@@ -218,7 +218,7 @@ def test_replay_checks_boxes_against_the_image_size_given(lander_inputs, tmp_pat
     out = tmp_path / "actions.csv"
     code, _, err = cli("land", "--replay", det, "--policy", policy, "--calibration", calibration, "--out", out)
     assert code == 0, err
-    assert [ln.split(",")[4] for ln in out.read_text().splitlines()[1:]] == ["policy", "hold"]
+    assert [ln.split(",")[4] for ln in out.read_text().splitlines()[1:]] == ["policy", "policy"]  # bridged
     code, _, err = cli("land", "--replay", det, "--policy", policy, "--image-size", "320x240", "--fov", "45",
                        "--out", tmp_path / "small.csv")
     assert code == 1 and "row 2: box (340, 250, 380, 290) lies outside the 320x240 image" in " ".join(err.split())

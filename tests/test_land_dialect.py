@@ -69,7 +69,7 @@ def test_both_replay_forms_write_the_same_files_and_say_the_same(cli, policy_fil
     assert results["land replay"] == results["land --replay"]
     out, err, files = results["land --replay"]
     assert set(files) == {"actions.csv", "actions_path.png"}
-    assert json.loads(out)["modes"] == {"policy": 4, "hold": 2}
+    assert json.loads(out)["modes"] == {"policy": 6}  # the state filter bridges the two low scores
     assert err.startswith("wrote actions.csv (6 frames") and len(err.splitlines()) == 1  # nothing extra
 
 

@@ -93,10 +93,11 @@ def test_replay_states_actions_and_safe_behaviour(cli, policy_file, calibration_
     code, stdout, err = cli("land", "--replay", str(det), "--policy", str(policy_file), "--calibration",
                             str(calibration_file), "--out", str(out), "--json")
     assert code == 0, err
-    assert json.loads(stdout)["modes"] == {"policy": 3, "hold": 2, "climb": 1}
+    assert json.loads(stdout)["modes"] == {"policy": 6}  # the state filter bridges the three low scores
     actions = pd.read_csv(out, dtype={"frame": str})
     assert list(actions.columns) == ACTION_COLUMNS
-    assert list(actions["mode"]) == ["policy", "policy", "hold", "hold", "climb", "policy"]
+    assert list(actions["mode"]) == ["policy"] * 6
+    assert list(actions["source"]) == ["observed"] * 2 + ["predicted"] * 3 + ["observed"]
     assert actions["reason"].iloc[2] == "score 0.200 < 0.5"
     # the state comes back from the box through the (distorted) camera model within a few cm
     np.testing.assert_allclose(actions.loc[0, ["dx_m", "dy_m", "dz_m"]].to_numpy(float), states[0], atol=0.05)
@@ -105,12 +106,15 @@ def test_replay_states_actions_and_safe_behaviour(cli, policy_file, calibration_
     assert actions["action"].iloc[0] == ["forward", "backward", "left", "right", "descend"][action]
     np.testing.assert_allclose(actions.loc[0, [c for c in ACTION_COLUMNS if c.startswith("q_")]].to_numpy(float),
                                q, rtol=1e-5)
-    assert actions["wp_z_m"].iloc[4] == pytest.approx(7.0)  # climb one cell
     assert (tmp_path / "actions_path.png").exists()
-    # --image-size/--fov instead of a calibration
-    code, _, err = cli("land", "--replay", str(det), "--policy", str(policy_file), "--image-size", "720x540",
-                       "--fov", "45", "--out", str(tmp_path / "a2.csv"))
+    # --image-size/--fov instead of a calibration; without the filter the low scores get the safe behaviour
+    code, stdout, err = cli("land", "--replay", str(det), "--policy", str(policy_file), "--image-size", "720x540",
+                            "--fov", "45", "--out", str(tmp_path / "a2.csv"), "--no-filter", "--json")
     assert code == 0, err
+    assert json.loads(stdout)["modes"] == {"policy": 3, "hold": 2, "climb": 1}
+    plain = pd.read_csv(tmp_path / "a2.csv", dtype={"frame": str})
+    assert list(plain["mode"]) == ["policy", "policy", "hold", "hold", "climb", "policy"]
+    assert plain["wp_z_m"].iloc[4] == pytest.approx(7.0)  # climb one cell
 
 
 @pytest.mark.parametrize(

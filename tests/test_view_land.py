@@ -106,12 +106,13 @@ def test_replay_records_each_action(lander_policy_file, tmp_path):
     assert [t for t, _ in scenes] == [10_000_000_000, 10_500_000_000, 11_000_000_000, 11_500_000_000]
     poses = got.topic("/flight/pose")
     policy = actions[actions["mode"] == "policy"]
-    assert len(poses) == len(policy) == 2
+    assert len(poses) == len(policy) == 4  # the state filter bridges frames 1 and 2
     for (_, msg), row in zip(poses, policy.itertuples(), strict=True):
         np.testing.assert_allclose([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z],
                                    [row.dx_m, row.dy_m, row.dz_m], atol=1e-12)
     labels = [[t.text for e in m.entities for t in e.texts] for _, m in scenes]
-    assert labels[1] == [] and got.metadata["replay"]["mode_policy"] == "2"
+    assert labels[1] == [f"frame 000001: {actions['action'].iloc[1]} (score 0.200 < 0.5)"]
+    assert got.metadata["replay"]["mode_policy"] == "4"
     assert got.metadata["replay"]["frames"] == "4"
 
 

@@ -102,6 +102,22 @@ def _defaults():
 
 
 _DQN, _ENV, _FLIGHT, _REPLAY = _defaults()
+
+
+def filter_option(detail: str = "") -> Any:
+    """``--filter/--no-filter``: the lander's Kalman state filter (docs/lander.md#state-filter), on by default."""
+    return typer.Option(True, "--filter/--no-filter", help=f"Kalman filter of the state: its prediction bridges "
+                        f"missed detections. {detail}".strip())
+
+
+def bridge_option(detail: str = "") -> Any:
+    """``--bridge N``: decisions in a row the state filter's prediction may stand in for a detection."""
+    from artuga.model.lander_options import DEFAULT_BRIDGE
+
+    return typer.Option(DEFAULT_BRIDGE, "--bridge", min=0, metavar="N", help=f"With --filter, decisions in a row "
+                        f"the filter's prediction may stand in for a missed detection. {detail}".strip())
+
+
 # Upper ends of the flight options: far beyond anything a UAV lands in (about 360 km/h of wind, gusts 10x
 # the mean, sensor noise 8x the grid); larger values only overflow the simulator's arithmetic.
 MAX_WIND_MPS, MAX_GUST_RATIO, MAX_NOISE_M = 100.0, 10.0, 100.0
@@ -117,7 +133,10 @@ FOV = finite_option(None, "--fov", low=0.0, high=180.0, low_open=True, high_open
 REPLAY_CONF = conf_option(_REPLAY["conf"], "A frame without a confident detection gets the safe behaviour.")
 GRID_CHECK = finite_option(None, "--grid-resolution", low=0.0, low_open=True, metavar="M",
                            help="Grid resolution (m): refuse a policy trained for another grid.")
-REPLAY_JSON = json_option("The summary: out, frames, figure, modes.")
+REPLAY_JSON = json_option("The summary: out, frames, figure, modes, sources, bridged, bridged_share, filter, "
+                          "bridge.")
+REPLAY_FILTER = filter_option("It predicts from the previous row's waypoint and altitude_m (docs/lander.md#replay).")
+REPLAY_BRIDGE = bridge_option()
 CAMERA_NEEDED = "--calibration (or --image-size and --fov)"
 RECORD_HELP = "Also write the flights as a Foxglove MCAP file (docs/view.md#flights; the view extra)."
 RECORD = typer.Option(None, "--record", help=RECORD_HELP)
@@ -134,6 +153,8 @@ def land(
     out: Path | None = typer.Option(None, "--out", help=ACTIONS_HELP),
     conf: float = REPLAY_CONF,
     grid_resolution: float | None = GRID_CHECK,
+    state_filter: bool = REPLAY_FILTER,
+    bridge: int = REPLAY_BRIDGE,
     record: Path | None = RECORD,
     as_json: bool = REPLAY_JSON,
 ) -> None:
@@ -151,7 +172,7 @@ def land(
     if missing:
         raise click.UsageError(f"--replay needs {', '.join(missing)}", ctx=ctx)
     run_replay(replay, policy, calibration, image_size, fov, out, conf,  # type: ignore[arg-type]
-               grid_resolution, as_json, record)
+               grid_resolution, as_json, record, state_filter, bridge)
 
 
 def replay_cmd(
@@ -164,20 +185,24 @@ def replay_cmd(
     out: Path = typer.Option(..., "--out", help=ACTIONS_HELP),
     conf: float = REPLAY_CONF,
     grid_resolution: float | None = GRID_CHECK,
+    state_filter: bool = REPLAY_FILTER,
+    bridge: int = REPLAY_BRIDGE,
     record: Path | None = RECORD,
     as_json: bool = REPLAY_JSON,
 ) -> None:
     """Turn recorded detections into actions: the policy's, or the safe behaviour's without a confident one."""
     if calibration is None and (image_size is None or fov is None):
         raise click.UsageError(f"the camera is missing: {CAMERA_NEEDED}", ctx=ctx)
-    run_replay(detections, policy, calibration, image_size, fov, out, conf, grid_resolution, as_json, record)
+    run_replay(detections, policy, calibration, image_size, fov, out, conf, grid_resolution, as_json, record,
+               state_filter, bridge)
 
 
 def run_replay(detections: Path, policy: Path, calibration: Path | None, image_size: str | None,
                fov: float | None, out: Path, conf: float, grid_resolution: float | None, as_json: bool,
-               record: Path | None = None) -> None:
+               record: Path | None, state_filter: bool, bridge: int) -> None:
     """What `land replay` and `land --replay` do: write actions.csv and its figure, say so (and --json)."""
     import numpy as np
+    from artuga.model.lander.tracker import FilterOptions
     from artuga.model.lander.workflow import replay_to_files
 
     if calibration is not None:
@@ -190,9 +215,12 @@ def run_replay(detections: Path, policy: Path, calibration: Path | None, image_s
         w, h = parse_image_size(image_size)  # type: ignore[misc]
         f = (w / 2.0) / np.tan(np.radians(fov) / 2.0)  # type: ignore[arg-type]
         K, dist = np.array([[f, 0.0, w / 2.0 - 0.5], [0.0, f, h / 2.0 - 0.5], [0.0, 0.0, 1.0]]), None
-    summary = replay_to_files(policy, detections, K, dist, (w, h), out, conf, grid_resolution)
+    filter_opts = FilterOptions(bridge=bridge) if state_filter else None
+    summary = replay_to_files(policy, detections, K, dist, (w, h), out, conf, grid_resolution, filter_opts)
+    summary.update(filter=state_filter, bridge=bridge)
     info(f"wrote {summary['out']} ({summary['frames']} frames: "
-         + ", ".join(f"{v} {k}" for k, v in summary["modes"].items()) + f") and {summary['figure']}")
+         + ", ".join(f"{v} {k}" for k, v in summary["modes"].items())
+         + (f"; {summary['bridged']} predicted" if state_filter else "") + f") and {summary['figure']}")
     if record is not None:
         from artuga.commands.view import record_replay
 
@@ -251,10 +279,8 @@ def sim_cmd(
                                          "Night) to every frame."),
     conditions: str | None = typer.Option(None, "--conditions", metavar="GROUPS", help="With --detector: fly "
                                           "every row of ablation, weather (comma-separated) or all (with Night)."),
-    state_filter: bool = typer.Option(True, "--filter/--no-filter", help="With --detector: a Kalman filter "
-                                      "of the state, bridging missed detections."),
-    bridge: int = typer.Option(3, "--bridge", min=0, metavar="N", help="With --filter: decisions in a row "
-                               "the filter's prediction may stand in for a missed detection."),
+    state_filter: bool = filter_option("With --detector (the RTK-like position is used as it is)."),
+    bridge: int = bridge_option(),
     threads: int | None = threads_option("With --detector; 1 detects several times faster on a loaded machine "
                                          "(measured)."),
     out: Path | None = typer.Option(None, "--out", help="Folder for sim.json, trials.csv, trajectories.png "

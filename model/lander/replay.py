@@ -7,6 +7,15 @@ and writes actions.csv: per frame the state, the snapped cell, the action, its f
 Q-values and the next waypoint. A frame without a confident detection (score below
 ``conf``, no box, no altitude) gets the safe behaviour of the simulator (hold, then climb)
 and says so in ``mode`` and ``reason``.
+
+With the state filter (:mod:`artuga.model.lander.tracker`) every row is a decision of the
+filter: a recording has no odometry, so the predict step dead-reckons the UAV's motion since
+the previous row from what the recording and the replay have: horizontally the displacement
+the previous decision commanded (its waypoint minus the state it acted on, nothing for hold
+and climb), vertically the change of ``altitude_m`` between the two rows where both are known
+(else the commanded one: the waypoint's, or one cell for a climb). ``source`` says per row
+whether the state was the detection's (``observed``), the filter's prediction standing in
+for a missed one (``predicted``), or none (the safe behaviour).
 """
 
 from __future__ import annotations
@@ -20,10 +29,12 @@ from artuga.datasets.box_rule import OK, box_faults, box_problem
 from artuga.model.lander.flight import safe_behaviour
 from artuga.model.lander.grid import ACTION_DELTAS, ACTION_NAMES, R_BODY_CAMERA_NADIR, box_centre, pixel_to_state
 from artuga.model.lander.policy import Policy
+from artuga.model.lander.tracker import FilterOptions, StateFilter
 from artuga.model.lander_options import ReplayOptions
 
 DETECTION_COLUMNS = ["frame", "timestamp", "altitude_m", "score", "xmin", "ymin", "xmax", "ymax"]
-ACTION_COLUMNS = (["frame", "timestamp", "altitude_m", "score", "mode", "reason", "dx_m", "dy_m", "dz_m",
+SOURCES = ("observed", "predicted", "none")  # the state of a row: the detection's, the filter's prediction, none
+ACTION_COLUMNS = (["frame", "timestamp", "altitude_m", "score", "mode", "source", "reason", "dx_m", "dy_m", "dz_m",
                    "cell_x", "cell_y", "cell_z", "action"] + [f"q_{a}" for a in ACTION_NAMES]
                   + ["wp_x_m", "wp_y_m", "wp_z_m"])
 
@@ -99,9 +110,22 @@ def read_detections(path: str | Path, image_size: tuple[int, int]) -> pd.DataFra
     return df[DETECTION_COLUMNS].reset_index(drop=True)
 
 
+def miss_reason(altitude_m: float, score: float, has_box: bool, conf: float) -> str:
+    """Why a row's detection gives no state (``reason`` of actions.csv)."""
+    if not np.isfinite(altitude_m):
+        return "no altitude"
+    if not np.isfinite(score) or not has_box:
+        return "no detection"
+    if score < conf:
+        return f"score {score:.3f} < {conf:g}"
+    return "box does not meet the ground"
+
+
 def replay(policy: Policy, detections: pd.DataFrame, K: np.ndarray, dist: np.ndarray | None,
-           opts: ReplayOptions = ReplayOptions(), R_body_camera: np.ndarray = R_BODY_CAMERA_NADIR) -> pd.DataFrame:
-    """actions.csv rows (ACTION_COLUMNS) for every detection row, in order."""
+           opts: ReplayOptions = ReplayOptions(), R_body_camera: np.ndarray = R_BODY_CAMERA_NADIR,
+           filter_opts: FilterOptions | None = None) -> pd.DataFrame:
+    """actions.csv rows (ACTION_COLUMNS) for every detection row, in order; with ``filter_opts`` the
+    states go through the state filter, predicted as the module docstring says."""
     grid = policy.grid
     det = detections
     box = det[["xmin", "ymin", "xmax", "ymax"]].to_numpy(np.float64)
@@ -113,35 +137,54 @@ def replay(policy: Policy, detections: pd.DataFrame, K: np.ndarray, dist: np.nda
     if ok.any():
         states[ok] = pixel_to_state(box_centre(box[ok]), alt[ok], K, dist, R_body_camera)
     ok &= np.isfinite(states).all(1)
+    filt = StateFilter(filter_opts) if filter_opts is not None else None
+    odo = np.array([0.0, 0.0, alt[0] if len(alt) and np.isfinite(alt[0]) else 0.0])  # dead reckoning (m)
+    command = np.zeros(3)  # the displacement the previous decision commanded (m)
     rows = []
     misses = 0
     for i in range(len(det)):
         row: dict[str, object] = {c: det[c].iloc[i] for c in ("frame", "timestamp", "altitude_m", "score")}
-        if ok[i]:
+        est: np.ndarray | None = states[i] if ok[i] else None
+        bridged = False
+        if filt is not None:
+            if i > 0:
+                moved = command.copy()
+                if np.isfinite(alt[i]) and np.isfinite(alt[i - 1]):
+                    moved[2] = alt[i] - alt[i - 1]
+                odo = odo + moved
+            est, bridged = filt.step(est, odo)
+        source = "observed" if ok[i] else "predicted" if bridged else "none"
+        reason = "" if ok[i] else miss_reason(alt[i], score[i], bool(has_box[i]), opts.conf)
+        if est is not None:
             misses = 0
-            action, q, cell = policy.act(states[i])
+            action, q, cell = policy.act(est)
             wp = grid.metres(cell + ACTION_DELTAS[action])
-            row.update(mode="policy", reason="", dx_m=states[i, 0], dy_m=states[i, 1], dz_m=states[i, 2],
+            command = wp - est
+            row.update(mode="policy", source=source, reason=reason, dx_m=est[0], dy_m=est[1], dz_m=est[2],
                        cell_x=int(cell[0]), cell_y=int(cell[1]), cell_z=int(cell[2]), action=ACTION_NAMES[action],
                        wp_x_m=wp[0], wp_y_m=wp[1], wp_z_m=wp[2])
             row.update({f"q_{a}": float(v) for a, v in zip(ACTION_NAMES, q, strict=True)})
         else:
             misses += 1
-            if not np.isfinite(alt[i]):
-                reason = "no altitude"
-            elif not np.isfinite(score[i]) or not has_box[i]:
-                reason = "no detection"
-            elif score[i] < opts.conf:
-                reason = f"score {score[i]:.3f} < {opts.conf:g}"
-            else:
-                reason = "box does not meet the ground"
-            z = alt[i] if np.isfinite(alt[i]) else np.nan
-            mode = safe_behaviour(misses, float(z) if np.isfinite(z) else 0.0, grid.resolution, grid.z_limit,
+            z = float(alt[i])
+            mode = safe_behaviour(misses, z if np.isfinite(z) else 0.0, grid.resolution, grid.z_limit,
                                   opts.hold_decisions)
             wp_z = min(z + grid.resolution, grid.z_limit) if mode == "climb" else z
-            row.update(mode=mode, reason=reason, action=mode, wp_z_m=wp_z)
+            climb = (wp_z - z if np.isfinite(z) else grid.resolution) if mode == "climb" else 0.0
+            command = np.array([0.0, 0.0, climb])
+            row.update(mode=mode, source=source, reason=reason, action=mode, wp_z_m=wp_z)
         rows.append(row)
     return pd.DataFrame(rows, columns=ACTION_COLUMNS)
+
+
+def replay_summary(actions: pd.DataFrame) -> dict[str, object]:
+    """The ``--json`` figures of actions.csv rows: frames per ``mode`` and per ``source``, and the
+    bridged (predicted) decisions' count and share of all rows."""
+    modes = actions["mode"].value_counts().to_dict()
+    sources = {s: int((actions["source"] == s).sum()) for s in SOURCES}
+    n = len(actions)
+    return {"modes": {str(k): int(v) for k, v in modes.items()}, "sources": sources,
+            "bridged": sources["predicted"], "bridged_share": sources["predicted"] / n if n else 0.0}
 
 
 def write_actions(path: str | Path, actions: pd.DataFrame) -> None:

@@ -109,20 +109,19 @@ def sim_to_files(policy: Policy, trials: int, opts: FlightOptions, seed: int, ou
 
 def replay_to_files(policy_path: str | Path, detections: str | Path, K: np.ndarray, dist: np.ndarray | None,
                     image_size: tuple[int, int], out: str | Path, conf: float,
-                    resolution: float | None = None) -> dict[str, Any]:
+                    resolution: float | None = None, filter_opts=None) -> dict[str, Any]:
+    """Replay, write actions.csv and its figure (``filter_opts``: the state filter's, None: none); the summary."""
     from artuga.model.lander.figures import replay_path
     from artuga.model.lander.flight import PAD_HALF_M
-    from artuga.model.lander.replay import ReplayOptions, read_detections, replay, write_actions
+    from artuga.model.lander.replay import ReplayOptions, read_detections, replay, replay_summary, write_actions
 
     policy = load_policy(policy_path, resolution)
     det = read_detections(detections, image_size)
-    actions = replay(policy, det, K, dist, ReplayOptions(conf=conf))
+    actions = replay(policy, det, K, dist, ReplayOptions(conf=conf), filter_opts=filter_opts)
     out = Path(out)
     states = actions[["dx_m", "dy_m", "dz_m"]].to_numpy(np.float64)
     wps = actions[["wp_x_m", "wp_y_m", "wp_z_m"]].to_numpy(np.float64)
     write_actions(out, actions)
     figure = sibling(out, "_path.png")
     replay_path(states, wps, actions["mode"].tolist(), figure, PAD_HALF_M)
-    modes = actions["mode"].value_counts().to_dict()
-    return {"out": str(out), "frames": len(actions), "figure": str(figure),
-            "modes": {str(k): int(v) for k, v in modes.items()}}
+    return {"out": str(out), "frames": len(actions), "figure": str(figure), **replay_summary(actions)}
