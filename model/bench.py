@@ -1,6 +1,8 @@
 """Speed and size of ViTAL against a ViT-B/16 baseline, side by side in one run.
 
-Per model (``vital``, ``vit_b16``): parameters; GFLOPs of one 3x160x160 forward (FLOPs =
+ViTAL is timed in its inference form (:func:`artuga.model.vital_fused.fuse_for_inference`,
+what ``artuga predict``, ``eval`` and ``export`` run); its parameters are the trained
+module's. Per model (``vital``, ``vit_b16``): parameters; GFLOPs of one 3x160x160 forward (FLOPs =
 2 x multiply-adds, ``torch.utils.flop_counter.FlopCounterMode`` with the math attention
 kernel so attention matmuls are counted); PyTorch eager ``latency_ms`` (batch 1, median
 after warm-up) and ``throughput_ips`` (batch 16); the same in ONNX Runtime
@@ -23,6 +25,7 @@ import torch
 from artuga.model.options import BenchOptions
 from artuga.model.vit_baseline import ViTB16
 from artuga.model.vital import ViTAL, ViTALConfig, count_parameters, preset_config
+from artuga.model.vital_fused import fuse_for_inference
 from torch import nn
 
 
@@ -63,10 +66,11 @@ def matmul_peak_gflops(n: int = 1024, runs: int = 10) -> float:
 def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: int = 16,
                 batch_runs: int = 3, onnx: bool = True, threads: int | None = None,
                 warmup: int = 3) -> dict[str, Any]:
-    model.eval()
+    params = count_parameters(model)
+    model = fuse_for_inference(model)
     x1 = torch.rand(1, 3, size, size)
     xb = torch.rand(batch, 3, size, size)
-    res: dict[str, Any] = {"parameters": count_parameters(model),
+    res: dict[str, Any] = {"parameters": params,
                            "gflops": round(count_gflops(model, size), 4), "input": [3, size, size]}
     with torch.inference_mode():
         lat = _time(lambda: model(x1), warmup, runs)

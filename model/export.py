@@ -1,6 +1,8 @@
 """ONNX export of a ViTAL checkpoint.
 
-The exported graph is :class:`artuga.model.vital.ViTALInference`:
+The exported graph is :class:`artuga.model.vital.ViTALInference` around the checkpoint's
+inference form (:func:`artuga.model.vital_fused.fuse_for_inference`: BatchNorm folded, the
+three stems as grouped convolutions):
 input ``images`` (batch, 3, S, S) float32 in [0, 1] (channels as the checkpoint's
 ``channels``), outputs ``score`` (batch,) objectness in [0, 1] and ``box`` (batch, 4) normalized
 xyxy in [0, 1] (multiply by the image width/height for pixels). The batch axis is dynamic;
@@ -22,6 +24,7 @@ from artuga.datasets.fused import CHANNELS
 from artuga.model.checkpoint import model_from_checkpoint
 from artuga.model.options import ExportOptions
 from artuga.model.vital import ViTALInference
+from artuga.model.vital_fused import fuse_for_inference
 
 OPSET = ExportOptions.opset
 
@@ -32,7 +35,7 @@ def export_onnx(model_path: str | Path, onnx_path: str | Path, opset: int = OPSE
 
     model, ckpt = model_from_checkpoint(model_path)
     cfg = model.config
-    wrapper = ViTALInference(model).eval()
+    wrapper = ViTALInference(fuse_for_inference(model)).eval()
     dummy = torch.rand(2, 3, cfg.input_size, cfg.input_size)
     onnx_path = Path(onnx_path)
     if onnx_path.is_dir():

@@ -13,7 +13,9 @@ through here, so a model sees exactly what it was trained on::
 
 Boxes are float xyxy pixels of the *input* images (docs/formats.md#conventions): the model's
 normalized boxes do not change under the resize. A :class:`Detector` wraps a checkpoint
-(PyTorch, any device) or an exported ONNX model (ONNX Runtime, CPU) behind one API::
+(PyTorch, any device; the network in its inference form, ``artuga.model.vital_fused``: the
+same function with BatchNorm folded and the stems as grouped convolutions) or an exported ONNX
+model (ONNX Runtime, CPU) behind one API::
 
     det = Detector.load("runs/train/exp/best.pt", device="auto", batch=64)
     found = det.detect(images, channels=["visual", "thermal", "lidar"], disable=("lidar",))
@@ -37,6 +39,7 @@ from artuga.core.errors import DataError, UsageError
 from artuga.datasets.fused import zero_modalities
 from artuga.fusion.thermal import ThermalMapping, model_mapping
 from artuga.model.device import autocast, pick_device
+from artuga.model.vital_fused import fuse_for_inference
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -194,17 +197,18 @@ class Detector:
 
         dev = pick_device(device)
         net, ckpt = model_from_checkpoint(path, map_location="cpu")
-        return cls("torch", net.config.input_size, ckpt.get("channels"), batch, path, model=net.to(dev).eval(),
-                   device=dev, preset=str(ckpt.get("config", {}).get("preset", "")), epoch=ckpt.get("epoch"),
+        return cls("torch", net.config.input_size, ckpt.get("channels"), batch, path,
+                   model=fuse_for_inference(net).to(dev), device=dev,
+                   preset=str(ckpt.get("config", {}).get("preset", "")), epoch=ckpt.get("epoch"),
                    thermal=model_mapping(ckpt))
 
     @classmethod
     def from_model(cls, model: torch.nn.Module, channels: Sequence[str] | None = None,
                    device: torch.device | None = None, batch: int = 64) -> Detector:
-        """A Detector around a ViTAL already in memory (its ``config.input_size``)."""
+        """A Detector around a ViTAL already in memory (its ``config.input_size``), in its inference form."""
         dev = device or next(model.parameters()).device
-        return cls("torch", model.config.input_size, channels, batch, model=model.to(dev).eval(), device=dev,
-                   preset=str(model.config.preset))
+        return cls("torch", model.config.input_size, channels, batch, model=fuse_for_inference(model).to(dev),
+                   device=dev, preset=str(model.config.preset))
 
     def prepare(self, images: np.ndarray, channels: Sequence[str] | None = None,
                 disable: Sequence[str] = ()) -> np.ndarray:
