@@ -11,11 +11,15 @@ from __future__ import annotations
 import os
 import pickle
 import shutil
+import signal
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from artuga.app import main
+from build_once import build_locked
 
 #: Session fixtures that take a while to build (built_once), and the xdist group of their users.
 SHARED_GROUPS = {"annotated": "shared-annotate", "raw_capture": "shared-annotate",
@@ -38,6 +42,36 @@ def pytest_collection_modifyitems(config, items) -> None:
         defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
         if any(d.scope in ("module", "class", "package") for fixdefs in defs.values() for d in fixdefs):
             item.add_marker(pytest.mark.xdist_group(module.__name__))
+
+
+#: A session fixture that takes minutes and whose users are spread over the workers: the first worker
+#: starts its build in the background as soon as it collects a user (tests/tiny_pipeline.py), so
+#: both workers run other tests meanwhile instead of one building while the other waits on the lock.
+PREBUILT = {"tiny_pipeline": ("tiny-pipeline", "tiny_pipeline.py")}
+_prebuilds: list[subprocess.Popen] = []
+
+
+def pytest_collection_finish(session) -> None:
+    """Start the PREBUILT builds that the selected tests (after ``-m`` and ``-k``) use."""
+    if os.environ.get("PYTEST_XDIST_WORKER") != "gw0":  # one starter; without xdist nobody waits
+        return
+    for fixture, (name, script) in PREBUILT.items():
+        if any(fixture in getattr(item, "fixturenames", ()) for item in session.items):
+            folder = _shared_root(session.config._tmp_path_factory) / f"shared-{name}"
+            _prebuilds.append(subprocess.Popen(
+                [sys.executable, str(Path(__file__).with_name(script)), str(folder)],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """A background build outlives no session: awaited when the session went well (the other worker
+    may still be reading it), else killed with its process group."""
+    for proc in _prebuilds:
+        if exitstatus == 0:
+            proc.wait()
+        elif proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 @pytest.fixture(scope="session")
@@ -64,26 +98,19 @@ def cli(capsys):
     return run
 
 
+def _shared_root(tmp_path_factory) -> Path:
+    """The folder every xdist worker of this session sees: the parent of their base temporary folders."""
+    root = tmp_path_factory.getbasetemp()
+    return root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root
+
+
 def built_once(tmp_path_factory, name: str, build: Callable[[Path], None]) -> Path:
     """The folder ``name``, filled by ``build(folder)`` once per test session, for every xdist worker.
 
     The workers of one session share the parent of their base temporary folders; the first to take
-    the lock builds, the others wait and reuse. A build that failed leaves no ``.done`` mark and is
-    redone by the next worker that asks.
+    the lock builds, the others wait and reuse (tests/build_once.py).
     """
-    from filelock import FileLock
-
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent
-    folder = root / f"shared-{name}"
-    with FileLock(str(folder) + ".lock"):
-        if not (folder / ".done").exists():
-            shutil.rmtree(folder, ignore_errors=True)
-            folder.mkdir()
-            build(folder)
-            (folder / ".done").touch()
-    return folder
+    return build_locked(_shared_root(tmp_path_factory) / f"shared-{name}", build)
 
 
 @pytest.fixture
@@ -148,15 +175,7 @@ def tiny_pipeline(tmp_path_factory) -> tuple[Path, Path, dict, str]:
     (its config file, its output folder, its --json summary, its stderr)."""
     import json
 
-    import yaml
-    from tiny_pipeline import CONFIG, pipeline
-
-    def build(folder: Path) -> None:
-        (folder / "tiny.yaml").write_text(yaml.safe_dump(CONFIG))
-        done = pipeline(folder / "tiny.yaml", "--out", folder / "run", "--json")
-        assert done.returncode == 0, done.stderr
-        (folder / "summary.json").write_text(done.stdout)
-        (folder / "stderr.txt").write_text(done.stderr)
+    from tiny_pipeline import build
 
     folder = built_once(tmp_path_factory, "tiny-pipeline", build)
     return (folder / "tiny.yaml", folder / "run", json.loads((folder / "summary.json").read_text()),
