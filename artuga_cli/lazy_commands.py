@@ -91,7 +91,7 @@ class LazyCommands(MutableMapping):
 
 class LazyGroup(DialectGroup):
     """A group whose ``table`` commands are imported when used; listing them (its --help, the
-    shell's completion of a command name) imports none."""
+    shell's completion of a command name) imports none. The group has options, no arguments."""
 
     table: Mapping[str, Entry] = {}
 
@@ -116,7 +116,11 @@ class LazyGroup(DialectGroup):
             self._listing = False
 
     def format_help(self, ctx: Any, formatter: Any) -> None:
-        self._list(super().format_help, ctx, formatter)
+        """Print the group's --help (artuga.help_screen: typer's look, without typer's rich_utils)."""
+        from artuga.help_screen import print_group_help
+
+        listed = self._list(lambda: [self.get_command(ctx, name) for name in self.list_commands(ctx)])
+        print_group_help(self, ctx, [c for c in listed if c is not None and not c.hidden])
 
     def shell_complete(self, ctx: Any, incomplete: str) -> Any:
         return self._list(super().shell_complete, ctx, incomplete)

@@ -1,4 +1,5 @@
-"""The root group imports a command's module only when the command is used (artuga.lazy_commands)."""
+"""The root group imports a command's module only when the command is used (artuga.lazy_commands),
+and draws its --help as typer does without typer's rich_utils (artuga.help_screen)."""
 
 from __future__ import annotations
 
@@ -37,6 +38,28 @@ def test_the_root_help_looks_up_no_command(capsys):
     out = capsys.readouterr().out
     assert all(name in out for name in COMMANDS)
     assert "Simulate a raw capture" in out and "DQN lander: train, sim, replay detections." in out
+
+
+@pytest.mark.parametrize(("width", "colour"), [(80, False), (120, True), (60, True)])
+def test_the_root_help_is_what_typer_draws_with_every_command_imported(capsys, monkeypatch, width, colour):
+    import typer.rich_utils as rich_utils
+
+    for name in ("GITHUB_ACTIONS", "FORCE_COLOR", "PY_COLORS", "_TYPER_FORCE_DISABLE_TERMINAL"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("TERMINAL_WIDTH", str(width))  # read by typer when it is imported: set both
+    monkeypatch.setattr(rich_utils, "MAX_WIDTH", width)
+    monkeypatch.setattr(rich_utils, "FORCE_TERMINAL", True if colour else None)
+    if colour:
+        monkeypatch.setenv("FORCE_COLOR", "1")
+    root = fresh_root()
+    assert root.main(["--help"], prog_name="artuga", standalone_mode=False) == 0
+    ours = capsys.readouterr().out
+    assert root.commands.loaded == {}
+    ctx = root.make_context("artuga", [], resilient_parsing=True)
+    rich_utils.rich_format_help(obj=root, ctx=ctx, markup_mode="rich")  # looks every command up
+    assert set(root.commands.loaded) == set(COMMANDS)
+    assert ours == capsys.readouterr().out + "\n"  # + the line click ends --help with, either way
+    assert ("\033[" in ours) == colour
 
 
 def test_a_command_help_looks_up_that_command_only(capsys):
