@@ -2,7 +2,7 @@
 
 The messages come from artuga.view (one module per input); the SDK is the ``view`` extra and is
 imported only when a view runs, so ``artuga --help`` does not load it. ``--live`` and ``--port``
-are declared here once for `view` and `land sim`.
+are declared here once for `view`, `land sim` and `land replay`.
 """
 
 from __future__ import annotations
@@ -84,18 +84,21 @@ def finish_flights(view: Any, record: Path | None, overwrite: bool, live: bool, 
     return summary
 
 
-def record_replay(actions: Path, policy: Path, record: Path, detections: Path) -> dict[str, Any]:
-    """``land --replay --record``: the replay's actions.csv as flights in an MCAP file; the summary."""
+def record_replay(actions: Path, policy: Path, record: Path | None, detections: Path, live: bool = False,
+                  port: int = DEFAULT_PORT) -> dict[str, Any]:
+    """``land --replay --record/--live``: the replay's actions.csv as flights in an MCAP file and/or the live
+    view; the summary."""
     from artuga.view.recorder import require_sdk
 
-    require_sdk("--record")
+    require_sdk("--record and --live")
     from artuga.model.lander.policy import load_policy
     from artuga.view.land import ReplayView, read_actions
 
     view = ReplayView(read_actions(actions), load_policy(policy).grid.resolution,
                       extra={"detections": detections, "policy": policy})
-    summary = run_view(view, record, True, False, DEFAULT_PORT)
-    info(f"wrote {record}: {summary['messages']} messages")
+    summary = run_view(view, record, True, live, port)
+    if record is not None:
+        info(f"wrote {record}: {summary['messages']} messages")
     return summary
 
 
