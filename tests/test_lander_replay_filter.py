@@ -128,6 +128,8 @@ def test_without_the_filter_a_row_is_observed_or_none(runs):
     assert list(actions["mode"]) == ["policy"] * 3 + ["hold"] * 2 + ["climb"] * 5 + ["policy"]
     assert summary["sources"] == {"observed": 4, "predicted": 0, "none": 7}
     assert (summary["bridged"], summary["bridged_share"], summary["filter"]) == (0, 0.0, False)
+    climbs = actions["mode"] == "climb"
+    np.testing.assert_allclose(actions.loc[climbs, "wp_z_m"].astype(float), STATES[climbs.to_numpy(), 2] + 1.0)
     # each detection as it is: the state comes back from the box within a few cm
     seen = sorted(SEEN)
     np.testing.assert_allclose(numbers(actions, ["dx_m", "dy_m", "dz_m"])[seen], STATES[seen], atol=0.05)
@@ -182,3 +184,22 @@ def test_bad_filter_options_are_usage_errors(cli, tmp_path, form, bad, message):
                          "--out", tmp_path / "a.csv", *bad)
     assert (code, out) == (2, "") and len(err.strip().splitlines()) == 1 and message in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow  # a subprocess serving the live view, watched by a WebSocket client
+def test_a_client_watches_the_replay_live(inputs, tmp_path):
+    pytest.importorskip("foxglove")
+    from test_view_live import watch
+
+    policy, calibration, detections = inputs
+    summary, received, port = watch(["land", "--replay", str(detections), "--policy", str(policy),
+                                     "--calibration", str(calibration), "--out", str(tmp_path / "actions.csv"),
+                                     "--bridge", "2"], 10_000)
+    record = summary["record"]
+    assert record["out"] is None and record["port"] == port and len(received) == record["messages"]
+    actions = pd.read_csv(tmp_path / "actions.csv", dtype={"frame": str})
+    scenes = [t for topic, t, _ in received if topic == "/flight/scene"]
+    assert scenes == [round(t * 1e9) for t in actions["timestamp"]]
+    poses = [m.pose.position for topic, _, m in received if topic == "/flight/pose"]
+    with_state = actions[actions["source"] != "none"]
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in poses], with_state[["dx_m", "dy_m", "dz_m"]], atol=1e-9)

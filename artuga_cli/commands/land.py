@@ -137,6 +137,8 @@ REPLAY_JSON = json_option("The summary: out, frames, figure, modes, sources, bri
                           "bridge.")
 REPLAY_FILTER = filter_option("It predicts from the previous row's waypoint and altitude_m (docs/lander.md#replay).")
 REPLAY_BRIDGE = bridge_option()
+REPLAY_LIVE = live_option("Rows follow one another on their detections.csv timestamps, once actions.csv is written.")
+REPLAY_PORT = port_option()
 CAMERA_NEEDED = "--calibration (or --image-size and --fov)"
 RECORD_HELP = "Also write the flights as a Foxglove MCAP file (docs/view.md#flights; the view extra)."
 RECORD = typer.Option(None, "--record", help=RECORD_HELP)
@@ -156,6 +158,8 @@ def land(
     state_filter: bool = REPLAY_FILTER,
     bridge: int = REPLAY_BRIDGE,
     record: Path | None = RECORD,
+    live: bool = REPLAY_LIVE,
+    port: int = REPLAY_PORT,
     as_json: bool = REPLAY_JSON,
 ) -> None:
     """The DQN lander."""
@@ -172,7 +176,7 @@ def land(
     if missing:
         raise click.UsageError(f"--replay needs {', '.join(missing)}", ctx=ctx)
     run_replay(replay, policy, calibration, image_size, fov, out, conf,  # type: ignore[arg-type]
-               grid_resolution, as_json, record, state_filter, bridge)
+               grid_resolution, as_json, record, state_filter, bridge, live, port)
 
 
 def replay_cmd(
@@ -188,18 +192,20 @@ def replay_cmd(
     state_filter: bool = REPLAY_FILTER,
     bridge: int = REPLAY_BRIDGE,
     record: Path | None = RECORD,
+    live: bool = REPLAY_LIVE,
+    port: int = REPLAY_PORT,
     as_json: bool = REPLAY_JSON,
 ) -> None:
     """Turn recorded detections into actions: the policy's, or the safe behaviour's without a confident one."""
     if calibration is None and (image_size is None or fov is None):
         raise click.UsageError(f"the camera is missing: {CAMERA_NEEDED}", ctx=ctx)
     run_replay(detections, policy, calibration, image_size, fov, out, conf, grid_resolution, as_json, record,
-               state_filter, bridge)
+               state_filter, bridge, live, port)
 
 
 def run_replay(detections: Path, policy: Path, calibration: Path | None, image_size: str | None,
                fov: float | None, out: Path, conf: float, grid_resolution: float | None, as_json: bool,
-               record: Path | None, state_filter: bool, bridge: int) -> None:
+               record: Path | None, state_filter: bool, bridge: int, live: bool, port: int) -> None:
     """What `land replay` and `land --replay` do: write actions.csv and its figure, say so (and --json)."""
     import numpy as np
     from artuga.model.lander.tracker import FilterOptions
@@ -215,16 +221,20 @@ def run_replay(detections: Path, policy: Path, calibration: Path | None, image_s
         w, h = parse_image_size(image_size)  # type: ignore[misc]
         f = (w / 2.0) / np.tan(np.radians(fov) / 2.0)  # type: ignore[arg-type]
         K, dist = np.array([[f, 0.0, w / 2.0 - 0.5], [0.0, f, h / 2.0 - 0.5], [0.0, 0.0, 1.0]]), None
+    if record is not None or live:  # checked before anything is written
+        from artuga.view.recorder import require_sdk
+
+        require_sdk("--record and --live")
     filter_opts = FilterOptions(bridge=bridge) if state_filter else None
     summary = replay_to_files(policy, detections, K, dist, (w, h), out, conf, grid_resolution, filter_opts)
     summary.update(filter=state_filter, bridge=bridge)
     info(f"wrote {summary['out']} ({summary['frames']} frames: "
          + ", ".join(f"{v} {k}" for k, v in summary["modes"].items())
          + (f"; {summary['bridged']} predicted" if state_filter else "") + f") and {summary['figure']}")
-    if record is not None:
+    if record is not None or live:
         from artuga.commands.view import record_replay
 
-        summary["record"] = record_replay(out, policy, record, detections)
+        summary["record"] = record_replay(out, policy, record, detections, live, port)
     if as_json:
         emit_json(summary)
 
