@@ -22,6 +22,7 @@ from table_robustness import (  # noqa: E402
     robustness_head,
 )
 from table_scale import scale_body, scale_head  # noqa: E402
+from table_startup import startup_body, startup_head  # noqa: E402
 
 # --- the capture and calibration tools -------------------------------------------------------------
 
@@ -340,4 +341,7 @@ SECTIONS = (
             "filter", closed_loop_head, closed_loop_body),
     Section("view", "Foxglove view", "bench_view.py",
             "`artuga view --capture`: a simulated capture as an MCAP file, written twice", _view_head, _view),
+    Section("cli_startup", "Command-line start-up", "bench_cli_startup.py",
+            "`artuga --help` and `artuga --version` in a fresh process, against `python -c pass`", startup_head,
+            startup_body),
 )
