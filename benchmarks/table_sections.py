@@ -13,6 +13,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from table_closed_loop import closed_loop_body, closed_loop_head  # noqa: E402
 from table_format import Result, Section, num, pct, provenance, table, yes  # noqa: E402
+from table_replay_filter import replay_filter_body, replay_filter_head  # noqa: E402
 from table_robustness import (  # noqa: E402
     ablations_body,
     ablations_head,
@@ -339,6 +340,9 @@ SECTIONS = (
     Section("closed_loop", "Lander: the closed loop under sensor failure and weather", "bench_closed_loop.py",
             "`land sim --detector --condition`: each Table II and III row and Night, with and without the state "
             "filter", closed_loop_head, closed_loop_body),
+    Section("replay_filter", "Lander: the state filter in the replay", "bench_replay_filter.py",
+            "`land --replay` of simulated flights' detections with missed frames, with and without the state filter",
+            replay_filter_head, replay_filter_body),
     Section("view", "Foxglove view", "bench_view.py",
             "`artuga view --capture`: a simulated capture as an MCAP file, written twice", _view_head, _view),
     Section("cli_startup", "Command-line start-up", "bench_cli_startup.py",
