@@ -16,7 +16,7 @@ from artuga.geometry.calibration import load_calibration
 from scipy.spatial.transform import Rotation
 from view_decode import boxes, cloud_arrays, image_array, ns, read_mcap
 
-pytest.importorskip("foxglove")
+pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
 FRAMES = 4
 
 

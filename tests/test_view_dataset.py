@@ -15,7 +15,7 @@ from artuga.datasets.labels import UNLABELLED, write_labels
 from artuga.datasets.predictions import predictions_frame, write_predictions
 from view_decode import boxes, image_array, read_mcap
 
-pytest.importorskip("foxglove")
+pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
 SIZE = 32
 IMAGES = ["images/a.png", "images/b.png", "images/a_aug0.png", "images/c.png"]
 BOXES = [[2.5, 3.25, 20.0, 30.0], [np.nan] * 4, [4.0, 5.0, 12.5, 13.75], [np.nan] * 4]

@@ -11,7 +11,7 @@ import pytest
 from artuga.app import run
 from view_decode import boxes, ns, read_mcap
 
-pytest.importorskip("foxglove")
+pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
 TRIALS, SEED, WIND = 3, 4, 2.0
 
 

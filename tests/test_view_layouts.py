@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("foxglove")
+pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
 ROOT = Path(__file__).resolve().parents[1]
 
 

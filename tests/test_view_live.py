@@ -17,7 +17,7 @@ import pytest
 from view_decode import image_array
 from ws_client import WebSocket
 
-pytest.importorskip("foxglove")
+pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
 FRAMES = 3
 DEADLINE_S = 60.0  # the whole exchange; the command itself ends after its last frame
 
