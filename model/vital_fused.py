@@ -6,8 +6,9 @@ training uses the plain module). What changes is how the three stems are compute
 - every BatchNorm is folded into the convolution before it (eval mode: running statistics);
 - the three stems run as one grouped convolution per layer (``groups=3``, the stems' weights
   stacked), reading the (N, 3, S, S) image directly instead of three one-channel slices;
-- in each ResBlock, conv1 and the residual conv (same input, both 3x3 p1) are one convolution
-  with twice the outputs, split afterwards;
+- a wide ResBlock's second convolution (paper: the 320 -> 320 one at S/4, about half of all
+  the model's FLOPs) runs as Winograd F(2x2, 3x3): 16 batched matrix products over 4x4 tiles,
+  2.25x fewer multiplications, weights transformed in float64 at load time;
 - ReLU follows the max-pool (max-pool and ReLU commute, so this is exact) on 4x fewer values;
 - the maps are kept channels_last (NHWC), oneDNN's native layout on a CPU; the stems' output
   is then already in token order (N, (S/8)^2, 3 e_d).
@@ -29,6 +30,7 @@ from artuga.model.vital import Stem, ViTAL
 from torch import Tensor, nn
 
 GROUPS = 3  # one group per stem (visual, thermal, lidar)
+WINOGRAD_MIN = 128  # ResBlock conv2 input channels from which Winograd F(2x2, 3x3) pays off
 
 
 def fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d | None = None) -> tuple[Tensor, Tensor]:
@@ -44,42 +46,78 @@ def fold_batchnorm(conv: nn.Conv2d, bn: nn.BatchNorm2d | None = None) -> tuple[T
     return w * scale[:, None, None, None], (b - bn.running_mean) * scale + bn.bias.detach()
 
 
+#: G of Winograd F(2, 3) (Lavin & Gray 2016): U = G g G^T for a 3x3 kernel g.
+WINOGRAD_G = ((1.0, 0.0, 0.0), (0.5, 0.5, 0.5), (0.5, -0.5, 0.5), (0.0, 0.0, 1.0))
+
+
+def winograd_weights(w: Tensor) -> Tensor:
+    """Grouped 3x3 weights (3 Co, Ci, 3, 3) -> Winograd F(2x2, 3x3) weights U (16, 3, Ci, Co),
+    U[4 i + j, g] = (G w_g G^T)[i, j] transposed to (Ci, Co); computed in float64."""
+    g = torch.tensor(WINOGRAD_G, dtype=torch.float64, device=w.device)
+    u = torch.einsum("ir,ocrs,js->ijoc", g, w.double(), g)           # (4, 4, 3 Co, Ci)
+    return u.reshape(16, GROUPS, w.shape[0] // GROUPS, w.shape[1]).transpose(2, 3).contiguous().to(w.dtype)
+
+
+def winograd_conv3x3(x: Tensor, u: Tensor, bias: Tensor) -> Tensor:
+    """Grouped (3 groups) 3x3 convolution, stride 1, padding 1, by Winograd F(2x2, 3x3).
+
+    x (N, 3 Ci, H, W) with H, W even, u (16, 3, Ci, Co) from :func:`winograd_weights`, bias
+    (3 Co,) -> (N, 3 Co, H, W), channels_last. Each 4x4 input tile d (stride 2) becomes
+    V = B^T d B, the 16 tile positions are 16 batched matrix products V @ U over the channels
+    (2.25x fewer multiplications than the direct convolution), and A^T M A gives the 2x2 outputs.
+    """
+    n, c, h, w = x.shape
+    th, tw = h // 2, w // 2
+    # rows 2t .. 2t+3 of the padded input are row pairs t and t+1: tiles without a gather
+    r = F.pad(x, (1, 1, 1, 1)).permute(0, 2, 3, 1).reshape(n, th + 1, 2, w + 2, c)
+    d0, d1, d2, d3 = r[:, :th, 0], r[:, :th, 1], r[:, 1:, 0], r[:, 1:, 1]
+    t = torch.stack((d0 - d2, d1 + d2, d2 - d1, d1 - d3)).reshape(4, n, th, tw + 1, 2, c)  # B^T d
+    e0, e1, e2, e3 = t[:, :, :, :tw, 0], t[:, :, :, :tw, 1], t[:, :, :, 1:, 0], t[:, :, :, 1:, 1]
+    v = torch.stack((e0 - e2, e1 + e2, e2 - e1, e1 - e3), 1)         # (4, 4, N, th, tw, C): B^T d B
+    v = v.reshape(16, n * th * tw, GROUPS, c // GROUPS).transpose(1, 2)   # (16, 3, P, Ci)
+    co = u.shape[-1]
+    m = torch.matmul(v, u).reshape(4, 4, GROUPS, n, th, tw, co)
+    a = torch.stack((m[0] + m[1] + m[2], m[1] - m[2] - m[3]))         # A^T M: (2, 4, 3, N, th, tw, Co)
+    y = torch.stack((a[:, 0] + a[:, 1] + a[:, 2], a[:, 1] - a[:, 2] - a[:, 3]), 1)  # A^T M A
+    y = y.permute(3, 4, 0, 5, 1, 2, 6).reshape(n, h, w, GROUPS * co) + bias
+    return y.permute(0, 3, 1, 2)
+
+
 class FusedStems(nn.Module):
     """The three stems of a ViTAL as grouped convolutions: (N, 3, S, S) -> (N, (S/8)^2, 3 e_d) tokens.
 
     Token channels are ordered as ``torch.cat`` of the stems' outputs (stem 0's e_d first),
-    exactly what :meth:`ViTAL.embed` gives.
+    exactly what :meth:`ViTAL.embed` gives. The second convolution of a ResBlock at least
+    ``winograd_min`` channels wide runs as Winograd F(2x2, 3x3) (:func:`winograd_conv3x3`).
     """
 
-    def __init__(self, stems: Sequence[Stem], channels_last: bool = True) -> None:
+    def __init__(self, stems: Sequence[Stem], channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> None:
         super().__init__()
         if len(stems) != GROUPS:
             raise ValueError(f"expected {GROUPS} stems, got {len(stems)}")
         self.channels_last = channels_last
-        self.widths: list[int] = []
+        self.winograd: list[bool] = []
         for i in range(len(stems[0].blocks)):
-            first_w, first_b, second_w, second_b = [], [], [], []
-            for stem in stems:
-                blk = stem.blocks[i]
-                w1, b1 = fold_batchnorm(blk.conv1, blk.bn1)
-                ws, bs = fold_batchnorm(blk.skip)
-                w2, b2 = fold_batchnorm(blk.conv2, blk.bn2)
-                first_w += [w1, ws]
-                first_b += [b1, bs]
-                second_w.append(w2)
-                second_b.append(b2)
-            self.widths.append(int(second_w[0].shape[0]))
-            self._weights(f"first{i}", first_w, first_b)
-            self._weights(f"second{i}", second_w, second_b)
-        proj = [fold_batchnorm(stem.proj) for stem in stems]
-        self._weights("proj", [w for w, _ in proj], [b for _, b in proj])
+            blocks = [stem.blocks[i] for stem in stems]
+            self._weights(f"conv1_{i}", [fold_batchnorm(b.conv1, b.bn1) for b in blocks])
+            self._weights(f"skip{i}", [fold_batchnorm(b.skip) for b in blocks])
+            second = [fold_batchnorm(b.conv2, b.bn2) for b in blocks]
+            wide = blocks[0].conv2.in_channels >= winograd_min
+            self.winograd.append(wide)
+            if wide:
+                self.register_buffer(f"conv2_{i}_u", winograd_weights(torch.cat([w for w, _ in second])),
+                                     persistent=False)
+                self.register_buffer(f"conv2_{i}_b", torch.cat([b for _, b in second]), persistent=False)
+            else:
+                self._weights(f"conv2_{i}", second)
+        self._weights("proj", [fold_batchnorm(stem.proj) for stem in stems])
 
-    def _weights(self, name: str, ws: list[Tensor], bs: list[Tensor]) -> None:
-        w = torch.cat(ws)
+    def _weights(self, name: str, parts: list[tuple[Tensor, Tensor]]) -> None:
+        w = torch.cat([w for w, _ in parts])
         if self.channels_last:
             w = w.contiguous(memory_format=torch.channels_last)
         self.register_buffer(f"{name}_w", w, persistent=False)
-        self.register_buffer(f"{name}_b", torch.cat(bs), persistent=False)
+        self.register_buffer(f"{name}_b", torch.cat([b for _, b in parts]), persistent=False)
 
     def _conv(self, x: Tensor, name: str) -> Tensor:
         return F.conv2d(x, getattr(self, f"{name}_w"), getattr(self, f"{name}_b"), padding=1, groups=GROUPS)
@@ -87,15 +125,13 @@ class FusedStems(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
-        for i, c in enumerate(self.widths):
-            both = self._conv(x, f"first{i}")
-            h, w = both.shape[-2:]
-            both = both.reshape(-1, GROUPS, 2, c, h, w)                    # (N, 3, [conv1, skip], c, H, W)
-            a = F.relu(both[:, :, 0]).reshape(-1, GROUPS * c, h, w)        # (N, 3c, H, W)
-            if self.channels_last:
-                a = a.contiguous(memory_format=torch.channels_last)
-            y = self._conv(a, f"second{i}") + both[:, :, 1].reshape(-1, GROUPS * c, h, w)
-            x = F.relu(F.max_pool2d(y, 2))                                 # (N, 3c, H/2, W/2)
+        for i, wide in enumerate(self.winograd):
+            a = F.relu(self._conv(x, f"conv1_{i}"))
+            if wide:
+                y = winograd_conv3x3(a, getattr(self, f"conv2_{i}_u"), getattr(self, f"conv2_{i}_b"))
+            else:
+                y = self._conv(a, f"conv2_{i}")
+            x = F.relu(F.max_pool2d(y + self._conv(x, f"skip{i}"), 2))    # (N, 3c, H/2, W/2)
         return self._conv(x, "proj").flatten(2).transpose(1, 2)
 
 
@@ -105,10 +141,10 @@ class FusedViTAL(ViTAL):
     The stems are :class:`FusedStems`; everything after them is the source model's modules.
     """
 
-    def __init__(self, model: ViTAL, channels_last: bool = True) -> None:
+    def __init__(self, model: ViTAL, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> None:
         nn.Module.__init__(self)  # not ViTAL.__init__: the modules below are the trained model's
         self.config = model.config
-        self.fused_stems = FusedStems(list(model.stems), channels_last)
+        self.fused_stems = FusedStems(list(model.stems), channels_last, winograd_min)
         self.cls_token = model.cls_token
         self.pos_embed = model.pos_embed
         self.layers = model.layers
@@ -128,10 +164,10 @@ class FusedViTAL(ViTAL):
 
 
 @torch.no_grad()
-def fuse_for_inference(model: nn.Module, channels_last: bool = True) -> nn.Module:
+def fuse_for_inference(model: nn.Module, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> nn.Module:
     """The inference form of ``model``, in eval mode: a :class:`FusedViTAL` for a ViTAL with three
     stems; any other network (the ``arch='vit'`` control, an already fused model) as it is."""
     model.eval()
     if type(model) is ViTAL and len(model.stems) == GROUPS:
-        return FusedViTAL(model, channels_last).to(next(model.parameters()).device)
+        return FusedViTAL(model, channels_last, winograd_min).to(next(model.parameters()).device)
     return model

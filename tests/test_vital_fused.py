@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import onnx
 import onnxruntime as ort
@@ -13,7 +15,13 @@ from artuga.model.export import export_onnx
 from artuga.model.inference import Detector, forward
 from artuga.model.vit_plain import PlainViT, build_model
 from artuga.model.vital import ViTAL, ViTALInference, count_parameters, preset_config
-from artuga.model.vital_fused import FusedViTAL, fold_batchnorm, fuse_for_inference
+from artuga.model.vital_fused import (
+    FusedViTAL,
+    fold_batchnorm,
+    fuse_for_inference,
+    winograd_conv3x3,
+    winograd_weights,
+)
 from torch import nn
 
 TOL = 1e-4  # max abs difference on logits and normalized boxes (float32 rounding of the folded weights)
@@ -71,11 +79,25 @@ def test_fold_batchnorm_equals_conv_then_bn():
 
 
 @pytest.mark.parametrize("channels_last", [True, False])
+def test_winograd_conv_equals_the_direct_convolution(channels_last):
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 3 * 6, 10, 12, generator=g)
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    w = torch.randn(3 * 5, 6, 3, 3, generator=g)
+    b = torch.randn(3 * 5, generator=g)
+    got = winograd_conv3x3(x, winograd_weights(w), b)
+    torch.testing.assert_close(got, nn.functional.conv2d(x, w, b, padding=1, groups=3), atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("channels_last", [True, False])
+@pytest.mark.parametrize("winograd_min", [128, 1])  # default: none of these widths; 1: every ResBlock's conv2
 @pytest.mark.parametrize("overrides", [SMALL, {**SMALL, "widths": (3, 5, 7), "input_size": 40}])
-def test_fused_equals_plain_for_random_weights(overrides, channels_last):
+def test_fused_equals_plain_for_random_weights(overrides, winograd_min, channels_last):
     torch.manual_seed(1)
     plain = random_batchnorm(ViTAL(preset_config("tiny", **overrides)))
-    fused = fuse_for_inference(plain, channels_last=channels_last)
+    fused = fuse_for_inference(plain, channels_last=channels_last, winograd_min=winograd_min)
+    assert fused.fused_stems.winograd == [winograd_min == 1] * 3
     assert isinstance(fused, FusedViTAL) and not fused.training
     size = plain.config.input_size
     with torch.no_grad():
@@ -117,7 +139,7 @@ def test_onnx_export_is_the_fused_graph_and_equals_torch(trained_checkpoint, tmp
     ops = [n.op_type for n in graph.node]
     assert "BatchNormalization" not in ops
     groups = [a.i for n in graph.node if n.op_type == "Conv" for a in n.attribute if a.name == "group"]
-    assert groups == [3] * 7  # 3 ResBlocks x (conv1 + skip, conv2) + proj, each one grouped conv
+    assert groups == [3] * 10  # 3 ResBlocks x (conv1, conv2, skip) + proj, each one grouped conv
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     plain = ViTALInference(model_from_checkpoint(trained_checkpoint)[0]).eval()
     for batch in (1, 5):
@@ -134,3 +156,19 @@ def test_bench_counts_the_plain_parameters_and_the_same_flops():
     assert count_gflops(fused, 32) == pytest.approx(count_gflops(plain, 32), rel=1e-9)
     res = bench_model("vital", plain, 32, runs=1, batch=2, batch_runs=1, onnx=False, warmup=0)
     assert res["parameters"] == count_parameters(plain)
+
+
+def test_onnx_of_the_winograd_form_equals_torch(tmp_path):
+    plain = random_batchnorm(ViTAL(preset_config("tiny", **SMALL)))
+    fused = ViTALInference(fuse_for_inference(plain, winograd_min=1)).eval()
+    path = tmp_path / "wino.onnx"
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the exporter's notes on constant folding
+        torch.onnx.export(fused, (torch.rand(2, 3, 32, 32),), str(path), input_names=["images"],
+                          output_names=["score", "box"], dynamic_axes={"images": {0: "batch"}}, opset_version=17,
+                          dynamo=False)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    x = torch.rand(3, 3, 32, 32, generator=torch.Generator().manual_seed(7))
+    score, box = sess.run(None, {"images": x.numpy()})
+    with torch.no_grad():
+        assert_same_outputs((torch.from_numpy(score), torch.from_numpy(box)), ViTALInference(plain).eval()(x))
