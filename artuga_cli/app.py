@@ -187,9 +187,7 @@ def _run(argv: list[str]) -> int:
         code = result if isinstance(result, int) else 0
     except _caught("Exit") as exc:
         code = getattr(exc, "exit_code", 0)
-    except _caught("NoArgsIsHelpError") as exc:
-        if exc.ctx is not None:
-            err_console.print(exc.ctx.get_help(), markup=False)
+    except _caught("NoArgsIsHelpError"):  # typer printed the help before raising it
         code = 2
     except _caught("UsageError") as exc:
         where = exc.ctx.command_path if getattr(exc, "ctx", None) is not None else "artuga"

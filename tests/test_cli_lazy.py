@@ -91,3 +91,10 @@ def test_the_root_help_imports_no_command_module_nor_click():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stderr.strip().endswith("0 []"), done.stderr[-500:]
     assert "synth" in done.stdout and "land" in done.stdout
+
+
+@pytest.mark.parametrize("args", [[], ["land"]])
+def test_no_arguments_prints_the_group_help_once_and_exits_2(capsys, args):
+    assert run(args) == 2
+    out, err = capsys.readouterr()
+    assert out.count("Usage: artuga") == 1 and err == ""
