@@ -193,14 +193,16 @@ def test_calibration_file_is_validated_and_copied(cli, recorded, synth_capture, 
 
 @pytest.mark.slow
 def test_command_line_loads_no_bag_reader():
-    """`artuga --help` does not import rosbags or numpy for `ingest` (its defaults come from a light module)."""
+    """`artuga ingest --help` does not import rosbags or numpy (its defaults come from a light module)."""
     import subprocess
     import sys
 
-    code = ("import sys, artuga.app; print(','.join(m for m in ('rosbags', 'numpy', 'artuga.ingest.convert') "
-            "if m in sys.modules))")
+    code = ("import sys; from artuga.app import run; assert run(['ingest', '--help']) == 0; "
+            "assert 'artuga.commands.ingest' in sys.modules; "
+            "print(','.join(m for m in ('rosbags', 'numpy', 'artuga.ingest.convert') if m in sys.modules), "
+            "file=sys.stderr)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert res.stdout.strip() == ""
+    assert res.stderr.strip() == ""
 
 
 def test_split_ros1_bags_and_a_bare_mcap_file(cli, synth_capture, tmp_path):

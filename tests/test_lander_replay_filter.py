@@ -188,7 +188,7 @@ def test_bad_filter_options_are_usage_errors(cli, tmp_path, form, bad, message):
 
 @pytest.mark.slow  # a subprocess serving the live view, watched by a WebSocket client
 def test_a_client_watches_the_replay_live(inputs, tmp_path):
-    pytest.importorskip("foxglove")
+    pytest.importorskip("foxglove", reason="the view extra is not installed (pip install 'artuga[view]')")
     from test_view_live import watch
 
     policy, calibration, detections = inputs
