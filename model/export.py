@@ -2,7 +2,7 @@
 
 The exported graph is :class:`artuga.model.vital.ViTALInference` around the checkpoint's
 inference form (:func:`artuga.model.vital_fused.fuse_for_inference`: BatchNorm folded, the
-three stems as grouped convolutions):
+wide stem convolution as Winograd F(2x2, 3x3)):
 input ``images`` (batch, 3, S, S) float32 in [0, 1] (channels as the checkpoint's
 ``channels``), outputs ``score`` (batch,) objectness in [0, 1] and ``box`` (batch, 4) normalized
 xyxy in [0, 1] (multiply by the image width/height for pixels). The batch axis is dynamic;

@@ -14,7 +14,7 @@ through here, so a model sees exactly what it was trained on::
 Boxes are float xyxy pixels of the *input* images (docs/formats.md#conventions): the model's
 normalized boxes do not change under the resize. A :class:`Detector` wraps a checkpoint
 (PyTorch, any device; the network in its inference form, ``artuga.model.vital_fused``: the
-same function with BatchNorm folded and the stems as grouped convolutions) or an exported ONNX
+same function with BatchNorm folded and the wide stem convolution as Winograd) or an exported ONNX
 model (ONNX Runtime, CPU) behind one API::
 
     det = Detector.load("runs/train/exp/best.pt", device="auto", batch=64)

@@ -4,8 +4,9 @@ Built at load time from a ViTAL in eval mode (checkpoints keep the plain module'
 training uses the plain module). What changes is how the three stems are computed:
 
 - every BatchNorm is folded into the convolution before it (eval mode: running statistics);
-- the three stems run as one grouped convolution per layer (``groups=3``, the stems' weights
-  stacked), reading the (N, 3, S, S) image directly instead of three one-channel slices;
+- the stems' weights are stacked per layer; ``grouped=True`` runs the three stems as one
+  grouped convolution per layer (``groups=3``), but three separate chains measured faster
+  (eager and ONNX Runtime, docs/experiments/fused-inference.md), so they are the default;
 - a wide ResBlock's second convolution (paper: the 320 -> 320 one at S/4, about half of all
   the model's FLOPs) runs as Winograd F(2x2, 3x3): 16 batched matrix products over 4x4 tiles,
   2.25x fewer multiplications, weights transformed in float64 at load time;
@@ -59,10 +60,10 @@ def winograd_weights(w: Tensor) -> Tensor:
 
 
 def winograd_conv3x3(x: Tensor, u: Tensor, bias: Tensor) -> Tensor:
-    """Grouped (3 groups) 3x3 convolution, stride 1, padding 1, by Winograd F(2x2, 3x3).
+    """Grouped 3x3 convolution (g groups), stride 1, padding 1, by Winograd F(2x2, 3x3).
 
-    x (N, 3 Ci, H, W) with H, W even, u (16, 3, Ci, Co) from :func:`winograd_weights`, bias
-    (3 Co,) -> (N, 3 Co, H, W), channels_last. Each 4x4 input tile d (stride 2) becomes
+    x (N, g Ci, H, W) with H, W even, u (16, g, Ci, Co) from :func:`winograd_weights`, bias
+    (g Co,) -> (N, g Co, H, W), channels_last. Each 4x4 input tile d (stride 2) becomes
     V = B^T d B, the 16 tile positions are 16 batched matrix products V @ U over the channels
     (2.25x fewer multiplications than the direct convolution), and A^T M A gives the 2x2 outputs.
     """
@@ -74,28 +75,30 @@ def winograd_conv3x3(x: Tensor, u: Tensor, bias: Tensor) -> Tensor:
     t = torch.stack((d0 - d2, d1 + d2, d2 - d1, d1 - d3)).reshape(4, n, th, tw + 1, 2, c)  # B^T d
     e0, e1, e2, e3 = t[:, :, :, :tw, 0], t[:, :, :, :tw, 1], t[:, :, :, 1:, 0], t[:, :, :, 1:, 1]
     v = torch.stack((e0 - e2, e1 + e2, e2 - e1, e1 - e3), 1)         # (4, 4, N, th, tw, C): B^T d B
-    v = v.reshape(16, n * th * tw, GROUPS, c // GROUPS).transpose(1, 2)   # (16, 3, P, Ci)
-    co = u.shape[-1]
-    m = torch.matmul(v, u).reshape(4, 4, GROUPS, n, th, tw, co)
+    groups, co = u.shape[1], u.shape[-1]
+    v = v.reshape(16, n * th * tw, groups, c // groups).transpose(1, 2)   # (16, 3, P, Ci)
+    m = torch.matmul(v, u).reshape(4, 4, groups, n, th, tw, co)
     a = torch.stack((m[0] + m[1] + m[2], m[1] - m[2] - m[3]))         # A^T M: (2, 4, 3, N, th, tw, Co)
     y = torch.stack((a[:, 0] + a[:, 1] + a[:, 2], a[:, 1] - a[:, 2] - a[:, 3]), 1)  # A^T M A
-    y = y.permute(3, 4, 0, 5, 1, 2, 6).reshape(n, h, w, GROUPS * co) + bias
+    y = y.permute(3, 4, 0, 5, 1, 2, 6).reshape(n, h, w, groups * co) + bias
     return y.permute(0, 3, 1, 2)
 
 
 class FusedStems(nn.Module):
-    """The three stems of a ViTAL as grouped convolutions: (N, 3, S, S) -> (N, (S/8)^2, 3 e_d) tokens.
+    """The three stems of a ViTAL, folded: (N, 3, S, S) -> (N, (S/8)^2, 3 e_d) tokens.
 
     Token channels are ordered as ``torch.cat`` of the stems' outputs (stem 0's e_d first),
     exactly what :meth:`ViTAL.embed` gives. The second convolution of a ResBlock at least
     ``winograd_min`` channels wide runs as Winograd F(2x2, 3x3) (:func:`winograd_conv3x3`).
     """
 
-    def __init__(self, stems: Sequence[Stem], channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> None:
+    def __init__(self, stems: Sequence[Stem], channels_last: bool = True, winograd_min: int = WINOGRAD_MIN,
+                 grouped: bool = False) -> None:
         super().__init__()
         if len(stems) != GROUPS:
             raise ValueError(f"expected {GROUPS} stems, got {len(stems)}")
         self.channels_last = channels_last
+        self.grouped = grouped
         self.winograd: list[bool] = []
         for i in range(len(stems[0].blocks)):
             blocks = [stem.blocks[i] for stem in stems]
@@ -119,20 +122,33 @@ class FusedStems(nn.Module):
         self.register_buffer(f"{name}_w", w, persistent=False)
         self.register_buffer(f"{name}_b", torch.cat([b for _, b in parts]), persistent=False)
 
-    def _conv(self, x: Tensor, name: str) -> Tensor:
-        return F.conv2d(x, getattr(self, f"{name}_w"), getattr(self, f"{name}_b"), padding=1, groups=GROUPS)
+    def _conv(self, x: Tensor, name: str, g: slice) -> Tensor:
+        w, b = getattr(self, f"{name}_w"), getattr(self, f"{name}_b")
+        c = w.shape[0] // GROUPS
+        groups = g.stop - g.start
+        return F.conv2d(x, w[g.start * c:g.stop * c], b[g.start * c:g.stop * c], padding=1, groups=groups)
 
-    def forward(self, x: Tensor) -> Tensor:
+    def _chain(self, x: Tensor, g: slice) -> Tensor:
+        """Stems ``g`` (a slice of the three): (N, |g|, S, S) -> (N, |g| e_d, S/8, S/8)."""
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
         for i, wide in enumerate(self.winograd):
-            a = F.relu(self._conv(x, f"conv1_{i}"))
+            a = F.relu(self._conv(x, f"conv1_{i}", g))
             if wide:
-                y = winograd_conv3x3(a, getattr(self, f"conv2_{i}_u"), getattr(self, f"conv2_{i}_b"))
+                u, b = getattr(self, f"conv2_{i}_u"), getattr(self, f"conv2_{i}_b")
+                c = b.shape[0] // GROUPS
+                y = winograd_conv3x3(a, u[:, g], b[g.start * c:g.stop * c])
             else:
-                y = self._conv(a, f"conv2_{i}")
-            x = F.relu(F.max_pool2d(y + self._conv(x, f"skip{i}"), 2))    # (N, 3c, H/2, W/2)
-        return self._conv(x, "proj").flatten(2).transpose(1, 2)
+                y = self._conv(a, f"conv2_{i}", g)
+            x = F.relu(F.max_pool2d(y + self._conv(x, f"skip{i}", g), 2))    # (N, |g| c, H/2, W/2)
+        return self._conv(x, "proj", g)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.grouped:
+            maps = self._chain(x, slice(0, GROUPS))
+        else:
+            maps = torch.cat([self._chain(x[:, i:i + 1], slice(i, i + 1)) for i in range(GROUPS)], dim=1)
+        return maps.flatten(2).transpose(1, 2)
 
 
 class FusedViTAL(ViTAL):
@@ -141,10 +157,11 @@ class FusedViTAL(ViTAL):
     The stems are :class:`FusedStems`; everything after them is the source model's modules.
     """
 
-    def __init__(self, model: ViTAL, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> None:
+    def __init__(self, model: ViTAL, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN,
+                 grouped: bool = False) -> None:
         nn.Module.__init__(self)  # not ViTAL.__init__: the modules below are the trained model's
         self.config = model.config
-        self.fused_stems = FusedStems(list(model.stems), channels_last, winograd_min)
+        self.fused_stems = FusedStems(list(model.stems), channels_last, winograd_min, grouped)
         self.cls_token = model.cls_token
         self.pos_embed = model.pos_embed
         self.layers = model.layers
@@ -164,10 +181,11 @@ class FusedViTAL(ViTAL):
 
 
 @torch.no_grad()
-def fuse_for_inference(model: nn.Module, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN) -> nn.Module:
+def fuse_for_inference(model: nn.Module, channels_last: bool = True, winograd_min: int = WINOGRAD_MIN,
+                       grouped: bool = False) -> nn.Module:
     """The inference form of ``model``, in eval mode: a :class:`FusedViTAL` for a ViTAL with three
     stems; any other network (the ``arch='vit'`` control, an already fused model) as it is."""
     model.eval()
     if type(model) is ViTAL and len(model.stems) == GROUPS:
-        return FusedViTAL(model, channels_last, winograd_min).to(next(model.parameters()).device)
+        return FusedViTAL(model, channels_last, winograd_min, grouped).to(next(model.parameters()).device)
     return model

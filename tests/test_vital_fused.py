@@ -90,13 +90,13 @@ def test_winograd_conv_equals_the_direct_convolution(channels_last):
     torch.testing.assert_close(got, nn.functional.conv2d(x, w, b, padding=1, groups=3), atol=1e-4, rtol=0)
 
 
-@pytest.mark.parametrize("channels_last", [True, False])
+@pytest.mark.parametrize(("grouped", "channels_last"), [(False, True), (True, True), (False, False)])
 @pytest.mark.parametrize("winograd_min", [128, 1])  # default: none of these widths; 1: every ResBlock's conv2
 @pytest.mark.parametrize("overrides", [SMALL, {**SMALL, "widths": (3, 5, 7), "input_size": 40}])
-def test_fused_equals_plain_for_random_weights(overrides, winograd_min, channels_last):
+def test_fused_equals_plain_for_random_weights(overrides, winograd_min, grouped, channels_last):
     torch.manual_seed(1)
     plain = random_batchnorm(ViTAL(preset_config("tiny", **overrides)))
-    fused = fuse_for_inference(plain, channels_last=channels_last, winograd_min=winograd_min)
+    fused = fuse_for_inference(plain, channels_last=channels_last, winograd_min=winograd_min, grouped=grouped)
     assert fused.fused_stems.winograd == [winograd_min == 1] * 3
     assert isinstance(fused, FusedViTAL) and not fused.training
     size = plain.config.input_size
@@ -138,8 +138,7 @@ def test_onnx_export_is_the_fused_graph_and_equals_torch(trained_checkpoint, tmp
     graph = onnx.load(str(path)).graph
     ops = [n.op_type for n in graph.node]
     assert "BatchNormalization" not in ops
-    groups = [a.i for n in graph.node if n.op_type == "Conv" for a in n.attribute if a.name == "group"]
-    assert groups == [3] * 10  # 3 ResBlocks x (conv1, conv2, skip) + proj, each one grouped conv
+    assert ops.count("Conv") == 3 * 10  # per stem: 3 ResBlocks x (conv1, conv2, skip) + proj
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     plain = ViTALInference(model_from_checkpoint(trained_checkpoint)[0]).eval()
     for batch in (1, 5):
@@ -158,9 +157,10 @@ def test_bench_counts_the_plain_parameters_and_the_same_flops():
     assert res["parameters"] == count_parameters(plain)
 
 
-def test_onnx_of_the_winograd_form_equals_torch(tmp_path):
+@pytest.mark.parametrize("grouped", [False, True])
+def test_onnx_of_the_winograd_form_equals_torch(tmp_path, grouped):
     plain = random_batchnorm(ViTAL(preset_config("tiny", **SMALL)))
-    fused = ViTALInference(fuse_for_inference(plain, winograd_min=1)).eval()
+    fused = ViTALInference(fuse_for_inference(plain, winograd_min=1, grouped=grouped)).eval()
     path = tmp_path / "wino.onnx"
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on constant folding
