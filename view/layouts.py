@@ -29,9 +29,12 @@ def _image(title: str, topic: str, calibration: str | None = None, annotations: 
 
 def capture_layout() -> fl.Layout:
     """Visual image with the ground truth and annotate layers, thermal display image, thermal 16-bit,
-    and a 3D view of the LiDAR cloud (intensity colour map) and the rig's frames."""
+    and a 3D view of the LiDAR cloud (intensity colour map) and the rig's frames, seen from behind
+    the rig along the camera's z axis (the ground ahead; the app's default view has it edge-on)."""
     layers = tuple(f"/visual/annotations/{layer}" for layer in SENSOR_LAYERS)
-    three_d = fl.ThreeDeePanel(title="LiDAR and rig", config=fl.ThreeDeeConfig(follow_tf="visual", topics={
+    camera = fl.ThreeDeeCameraState(phi=179.0, theta_offset=0.0, distance=12.0)
+    three_d = fl.ThreeDeePanel(title="LiDAR and rig", config=fl.ThreeDeeConfig(
+        follow_tf="visual", camera_state=camera, topics={
         "/lidar/points": fl.BaseRendererPointCloudTopicSettings(visible=True, color_mode="colormap",
                                                                 color_field="intensity", color_map="turbo",
                                                                 point_size=3.0),
