@@ -197,10 +197,8 @@ def shrink(path: Path, colours: int = 256) -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from playwright.sync_api import sync_playwright
-
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--app", type=Path, required=True, help="Lichtblick's web build (web/.webpack)")
+    parser.add_argument("--app", type=Path, help="Lichtblick's web build (web/.webpack)")
     parser.add_argument("--chromium", help="a Chromium executable (default: playwright's)")
     for name in VIEWS:
         parser.add_argument(f"--{name}", type=Path, help=f"the {name} MCAP file")
@@ -215,6 +213,10 @@ def main(argv: list[str] | None = None) -> None:
         for name in VIEWS:
             print(write_layout(name, args.out))
         return
+    if args.app is None or not (args.app / "index.html").is_file():
+        parser.error(f"--app {args.app}: not a Lichtblick web build (no index.html)")
+    from playwright.sync_api import sync_playwright
+
     views = [n for n in VIEWS if getattr(args, n)]
     layouts = {n: lichtblick_layout(json.loads((HERE / f"{n}-layout.json").read_text(encoding="utf-8")))
                for n in views}
