@@ -42,6 +42,7 @@ nav:
           - experiments/model-size.md
           - experiments/stem-widths.md
           - experiments/model-speed.md
+          - experiments/fused-inference.md
           - experiments/train-recipe.md
           - experiments/lr-schedule.md
           - experiments/focal-alpha.md
