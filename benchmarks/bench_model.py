@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from artuga.model.bench import run_bench
 
-ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import machine_info, write_result  # noqa: E402
 
 
 def main() -> None:
@@ -24,7 +26,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--batch-runs", type=int, default=3)
     ap.add_argument("--threads", type=int, default=None)
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "model.json")
+    ap.add_argument("--out", type=Path, default=None, help="another file than benchmarks/results/model.json")
     ap.add_argument("--quick", action="store_true", help="2 timed runs and 1 batch run, no warm-up to speak of")
     args = ap.parse_args()
     if args.quick:
@@ -34,11 +36,14 @@ def main() -> None:
         "tiny": run_bench(
             "tiny", runs=args.runs, batch_runs=args.batch_runs, include_baseline=False, threads=args.threads
         ),
-        "note": "CPU only; measured on the shared 2-core machine while other jobs ran (noisy)",
+        "machine": machine_info(),
     }
-    path = args.out
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    if args.out is None:
+        path = write_result("model", out)
+    else:
+        path = args.out
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=2) + "\n")
     for preset in ("paper", "tiny"):
         for name in ("vital", "vit_b16"):
             if name in out[preset]:

@@ -195,7 +195,8 @@ def _model(r: Result) -> str:
 def _model_head(r: Result) -> str:
     v, b = r["paper"]["vital"], r["paper"]["vit_b16"]
     return (f"ViTAL {v['parameters'] / 1e6:.2f} M parameters vs ViT-B/16 {b['parameters'] / 1e6:.1f} M; eager "
-            f"{v['latency_ms']:.0f} vs {b['latency_ms']:.0f} ms")
+            f"{v['latency_ms']:.0f} vs {b['latency_ms']:.0f} ms, ONNX Runtime {v['onnx_latency_ms']:.0f} vs "
+            f"{b['onnx_latency_ms']:.0f} ms")
 
 
 def _recipe(r: Result) -> str:

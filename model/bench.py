@@ -66,12 +66,13 @@ def matmul_peak_gflops(n: int = 1024, runs: int = 10) -> float:
 def bench_model(name: str, model: nn.Module, size: int, runs: int = 20, batch: int = 16,
                 batch_runs: int = 3, onnx: bool = True, threads: int | None = None,
                 warmup: int = 3) -> dict[str, Any]:
-    params = count_parameters(model)
+    # the model's own size and FLOPs: the inference form computes the same function with fewer
+    # multiplications (Winograd), so its count would flatter the achieved GFLOP/s
+    res: dict[str, Any] = {"parameters": count_parameters(model),
+                           "gflops": round(count_gflops(model, size), 4), "input": [3, size, size]}
     model = fuse_for_inference(model)
     x1 = torch.rand(1, 3, size, size)
     xb = torch.rand(batch, 3, size, size)
-    res: dict[str, Any] = {"parameters": params,
-                           "gflops": round(count_gflops(model, size), 4), "input": [3, size, size]}
     with torch.inference_mode():
         lat = _time(lambda: model(x1), warmup, runs)
         thr = _time(lambda: model(xb), min(warmup, 1), batch_runs)

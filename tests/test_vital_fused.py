@@ -155,6 +155,7 @@ def test_bench_counts_the_plain_parameters_and_the_same_flops():
     assert count_gflops(fused, 32) == pytest.approx(count_gflops(plain, 32), rel=1e-9)
     res = bench_model("vital", plain, 32, runs=1, batch=2, batch_runs=1, onnx=False, warmup=0)
     assert res["parameters"] == count_parameters(plain)
+    assert res["gflops"] == round(count_gflops(plain, 32), 4)
 
 
 @pytest.mark.parametrize("grouped", [False, True])
