@@ -3,13 +3,11 @@ and draws its --help as typer does without typer's rich_utils (artuga.help_scree
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 import typer
 from artuga.app import COMMANDS, app, run
 from artuga.lazy_commands import registered_app, summary_of
+from fresh_imports import imported_by
 from typer.main import get_group
 
 
@@ -85,12 +83,11 @@ def test_a_mistyped_command_is_suggested_without_importing(capsys):
 
 @pytest.mark.slow
 def test_the_root_help_imports_no_command_module_nor_click():
-    code = ("import sys; from artuga.app import run; code = run(['--help']); "
-            "left = sorted(m for m in sys.modules if m.startswith('artuga.commands') or m == 'importlib.metadata' "
-            "or m.split('.')[0] in ('click', 'numpy', 'torch')); print(code, left, file=sys.stderr)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0 and done.stderr.strip().endswith("0 []"), done.stderr[-500:]
-    assert "synth" in done.stdout and "land" in done.stdout
+    codes, out, modules = imported_by(["--help"])
+    left = sorted(m for m in modules if m.startswith("artuga.commands") or m == "importlib.metadata"
+                  or m.split(".")[0] in ("click", "numpy", "torch"))
+    assert codes == [0] and left == []
+    assert "synth" in out and "land" in out
 
 
 @pytest.mark.parametrize("args", [[], ["land"]])

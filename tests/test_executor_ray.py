@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
+from fresh_imports import imported_by
 from procs import count, new_tag, start, tagged, wait_gone
 from test_golden import fused_digest, tree_digest
 
@@ -275,11 +276,8 @@ def test_without_ray_the_executor_is_one_line_naming_the_extra(cli, tmp_path, mo
 
 @pytest.mark.slow
 def test_help_does_not_import_ray():
-    code = ("import sys; from artuga.app import main\n"
-            "try:\n    main(['synth', '--help'])\nexcept SystemExit:\n    pass\n"
-            "assert 'ray' not in sys.modules, 'ray imported'")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    _, _, modules = imported_by(["synth", "--help"])
+    assert "ray" not in modules, "ray imported"
 
 
 def test_pipeline_passes_the_executor_to_its_worker_stages_and_records_no_change():

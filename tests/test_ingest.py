@@ -194,15 +194,11 @@ def test_calibration_file_is_validated_and_copied(cli, recorded, synth_capture, 
 @pytest.mark.slow
 def test_command_line_loads_no_bag_reader():
     """`artuga ingest --help` does not import rosbags or numpy (its defaults come from a light module)."""
-    import subprocess
-    import sys
+    from fresh_imports import imported_by
 
-    code = ("import sys; from artuga.app import run; assert run(['ingest', '--help']) == 0; "
-            "assert 'artuga.commands.ingest' in sys.modules; "
-            "print(','.join(m for m in ('rosbags', 'numpy', 'artuga.ingest.convert') if m in sys.modules), "
-            "file=sys.stderr)")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert res.stderr.strip() == ""
+    codes, _, modules = imported_by(["ingest", "--help"])
+    assert codes == [0] and "artuga.commands.ingest" in modules
+    assert [m for m in ("rosbags", "numpy", "artuga.ingest.convert") if m in modules] == []
 
 
 def test_split_ros1_bags_and_a_bare_mcap_file(cli, synth_capture, tmp_path):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fresh_imports import imported_by
 from view_decode import image_array
 from ws_client import WebSocket
 
@@ -128,8 +129,5 @@ def test_a_client_watches_a_flight_live(lander_policy_file):
 
 @pytest.mark.slow
 def test_help_does_not_import_the_sdk():
-    code = ("import sys; from artuga.app import run; run(['--help']); run(['view', '--help']); "
-            "run(['land', 'sim', '--help']); sys.stderr.write(str(sorted(m for m in sys.modules "
-            "if m.split('.')[0] in ('foxglove', 'mcap'))))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0 and done.stderr.strip().endswith("[]"), done.stderr[-300:]
+    _, _, modules = imported_by(["--help"], ["view", "--help"], ["land", "sim", "--help"])
+    assert sorted(m for m in modules if m.split(".")[0] in ("foxglove", "mcap")) == []
