@@ -8,27 +8,42 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from table_format import Result, num, pct, table  # noqa: E402
 
+EMPTY = {"success_rate": None, "mean_deviation_m": None, "p95_deviation_m": None, "lost": None,
+         "bridged_share": None, "frame_tpr": None}  # a half not flown yet (a run in parts)
+
 
 def _pair(a: str, b: str) -> str:
     return f"{a} / {b}" if a or b else ""
 
 
+def _count(x) -> str:
+    return "" if x is None else str(x)
+
+
+def _flights(r: Result, d: dict) -> int:
+    return d.get("flights", r["flights"])  # results before per-checkpoint counts kept one at the top
+
+
 def closed_loop_body(r: Result) -> str:
     """Per checkpoint: one row per condition, each figure with the filter / without it."""
-    out = [f"{r['flights']} flights per condition and filter setting from {r['start_z_m'][0]:g}-"
+    counts = sorted({_flights(r, d) for d in r["detectors"]})
+    each = ", ".join(str(c) for c in counts)
+    out = [f"{each} flights per condition and filter setting from {r['start_z_m'][0]:g}-"
            f"{r['start_z_m'][1]:g} m, the pad in view, no wind; the filter bridges up to {r['bridge']} decisions; "
            f"policy: {r['policy']}. Each cell: with the filter / without it."
+           + ("" if r.get("complete", True) else " *The run is not finished: the rows shown are the cells "
+              "flown so far.*")
            + (f" {r['note']}." if r.get("note") else "") + "\n"]
     for d in r["detectors"]:
         rows = []
         for e in d["rows"]:
-            f, n = e["filter"], e["no_filter"]
+            f, n = e["filter"] or EMPTY, e["no_filter"] or EMPTY
             rows.append([e["condition"], _pair(pct(f["success_rate"], 0), pct(n["success_rate"], 0)),
                          _pair(num(f["mean_deviation_m"]), num(n["mean_deviation_m"])),
                          _pair(num(f["p95_deviation_m"]), num(n["p95_deviation_m"])),
-                         _pair(str(f["lost"]), str(n["lost"])), pct(f["bridged_share"], 0),
+                         _pair(_count(f["lost"]), _count(n["lost"])), pct(f["bridged_share"], 0),
                          _pair(pct(f["frame_tpr"], 0), pct(n["frame_tpr"], 0))])
-        out.append(f"`{d['checkpoint']}`:\n\n" + table(
+        out.append(f"`{d['checkpoint']}`, {_flights(r, d)} flights each:\n\n" + table(
             ["condition", "success", "mean deviation (m)", "p95 deviation (m)", "lost", "bridged (filter)",
              "frame TPR"], rows))
     return "\n".join(out)
@@ -36,7 +51,9 @@ def closed_loop_body(r: Result) -> str:
 
 def closed_loop_head(r: Result) -> str:
     rows = [e for d in r["detectors"] for e in d["rows"]]
-    on = sum(e["filter"]["success_rate"] for e in rows) / max(1, len(rows))
-    off = sum(e["no_filter"]["success_rate"] for e in rows) / max(1, len(rows))
-    return (f"mean success over {len(rows)} conditions {100 * on:.0f} % with the state filter, {100 * off:.0f} % "
-            f"without ({r['flights']} flights each)")
+    on = [e["filter"]["success_rate"] for e in rows if e.get("filter")]
+    off = [e["no_filter"]["success_rate"] for e in rows if e.get("no_filter")]
+    conditions = len({e["condition"] for e in rows})
+    counts = "/".join(str(c) for c in sorted({_flights(r, d) for d in r["detectors"]}))
+    return (f"mean success over {conditions} conditions {100 * sum(on) / max(1, len(on)):.0f} % with the state "
+            f"filter, {100 * sum(off) / max(1, len(off)):.0f} % without ({counts} flights each)")
