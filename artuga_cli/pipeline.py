@@ -72,6 +72,8 @@ class PipelineConfig:
     lander_episodes: int = 600  # at most; the stopping rule usually ends training much earlier
     lander_trials: int = 1000  # flights of each lander simulation (no wind; 4 m/s wind)
     lander_perception_trials: int = 20  # flights through rendering + fusion + the pipeline's ViTAL (0: off)
+    lander_condition_trials: int = 1  # flights per condition of land_conditions (0: off; needs perception)
+    lander_conditions: str = "all"  # land_conditions' rows: land sim --conditions (groups or row names)
     extra: dict[str, list[str]] = field(default_factory=dict)  # stage -> extra CLI arguments
 
     @classmethod
@@ -110,6 +112,15 @@ class PipelineConfig:
         for key in ("frames", "test_frames", "patience", "lander_episodes", "lander_trials"):
             integer(key, 1)
         integer("lander_perception_trials", 0)
+        integer("lander_condition_trials", 0)
+        if not isinstance(self.lander_conditions, str):
+            raise bad("lander_conditions", "a text: ablation, weather, all or row names, comma-separated")
+        from artuga.model.lander.conditions import condition_group
+
+        try:
+            condition_group(self.lander_conditions)
+        except ValueError as exc:
+            raise DataError(f"lander_conditions: {exc}", path) from exc
         integer("seed", 0, SEED_MAX - 1000)  # the held-out capture uses seed + 1000
         integer("size", 16, 4096)
         integer("workers", 1, 256, optional=True)

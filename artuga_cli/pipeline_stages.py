@@ -103,6 +103,13 @@ def stage_table() -> list[Stage]:
                                                        "--overwrite"],
               outputs=("land_perception",), needs=("lander", "train"),
               enabled=lambda c: c.lander_perception_trials > 0),
+        Stage("land_conditions", "land", lambda c, o: ["land", "sim", "--policy", str(o / "lander.pt"),
+                                                       "--detector", best(o), "--conditions", c.lander_conditions,
+                                                       "--trials", str(c.lander_condition_trials), "--seed",
+                                                       str(c.seed), "--out", str(o / "land_conditions"),
+                                                       "--overwrite"],
+              outputs=("land_conditions",), needs=("lander", "train"),
+              enabled=lambda c: c.lander_perception_trials > 0 and c.lander_condition_trials > 0),
     ]
 
 

@@ -32,6 +32,7 @@ SECTIONS = [
     ("Lander in simulation, no wind", ["land_sim/trajectories.png"], []),
     ("Lander in simulation, 4 m/s wind", ["land_sim_wind/trajectories.png"], []),
     ("Lander with perception in the loop (the pipeline's ViTAL)", ["land_perception/trajectories.png"], []),
+    ("Lander in the loop under sensor failure and weather (land_conditions)", [], ["land_conditions/conditions.md"]),
 ]
 LANDER_RUNS = [("no wind", "land_sim"), ("4 m/s wind", "land_sim_wind"), ("perception", "land_perception")]
 LANDER_KEYS = ["trials", "success_rate", "mean_deviation_m", "p95_deviation_m", "max_deviation_m", "mean_steps",

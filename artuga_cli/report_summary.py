@@ -9,6 +9,8 @@ Rows (each from the file a pipeline stage wrote, docs/formats.md):
   the paper's value for that row;
 - the lander's success rate with no wind, in 4 m/s wind with gusts and with the detector in the
   loop (``land_sim*/sim.json``, ``land_perception/sim.json``): the paper gives no rate;
+- its lowest success rate over the conditions it flew with the detector in the loop
+  (``land_conditions/conditions.json``: sensor failures, weather, night);
 - its mean landing deviation in 4 m/s wind, against the mean of the paper's three real
   flights (lower is better).
 
@@ -156,6 +158,7 @@ def lander_summary(out: Path) -> list[SummaryRow]:
         ours = "not run" if sim is None else _fmt(None if rate is None else 100 * rate, 0, "%") + (
             f" of {trials} flight{'s' if trials != 1 else ''}" if isinstance(trials, int) else "")
         rows.append(SummaryRow(f"Lander success, {label}", ours, NOT_REPORTED, None, f"{folder}/sim.json"))
+    rows.append(_worst_loop_condition(out))
     wind = sims.get("land_sim_wind")
     dev = _number(wind.get("mean_deviation_m")) if wind else None
     rows.append(SummaryRow("Lander mean landing deviation, 4 m/s wind (lower is better)",
@@ -163,6 +166,24 @@ def lander_summary(out: Path) -> list[SummaryRow]:
                            f"{PAPER_MEAN_DEVIATION_M:.2f} m (3 real flights)",
                            _met(dev, PAPER_MEAN_DEVIATION_M, lower_is_better=True), "land_sim_wind/sim.json"))
     return rows
+
+
+def _worst_loop_condition(out: Path) -> SummaryRow:
+    """The closed-loop condition with the lowest landing success (first on a tie)."""
+    source = "land_conditions/conditions.json"
+    path = out / source
+    if not path.is_file():
+        return SummaryRow("Lander success, detector in the loop, worst condition", "not run", NOT_REPORTED, None,
+                          source)
+    rows = [r for r in _rows_of(path) if _number(r.get("success_rate")) is not None]
+    if not rows:
+        raise DataError("no row has a success_rate", path)
+    worst = min(rows, key=lambda r: float(r["success_rate"]))
+    trials = read_json(path).get("trials")
+    ours = _fmt(100 * float(worst["success_rate"]), 0, "%") + (
+        f" of {trials} flight{'s' if trials != 1 else ''}" if isinstance(trials, int) else "")
+    return SummaryRow(f"Lander success, detector in the loop, worst condition ({worst['condition']} of "
+                      f"{len(rows)})", ours, NOT_REPORTED, None, source)
 
 
 def summary_rows(out: Path) -> list[SummaryRow]:

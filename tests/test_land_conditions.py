@@ -62,6 +62,16 @@ def test_the_rows_are_evals_and_night():
         find_condition("Fogg")
 
 
+def test_a_group_may_name_rows():
+    """Row names beside groups, commas inside a name's brackets kept, table order, each row once."""
+    labels = [r.label for r in condition_group("night, Fog [10%,50%],thermal,ablation")]
+    assert labels == [*(r.label for r in condition_group("ablation")), "Fog [10%,50%]", "Night"]
+    assert [r.label for r in condition_group("Fog [90%,100%]")] == ["Fog [90%,100%]"]
+    for bad in ("", " , ", "Fog [10%", "rain"):
+        with pytest.raises(ValueError, match="condition group or name"):
+            condition_group(bad)
+
+
 def test_night_renders_the_simulators_night(tmp_path):
     import cv2
     from artuga.datasets.synth.rig import default_rig
@@ -81,7 +91,8 @@ def test_night_renders_the_simulators_night(tmp_path):
 
 @pytest.mark.parametrize("args, line", [
     (["--condition", "Fogg"], "--condition: unknown condition 'Fogg' (choose from LiDAR, Thermal"),
-    (["--conditions", "rain"], "--conditions: unknown condition group 'rain' (choose from ablation, weather, all"),
+    (["--conditions", "rain"],
+     "--conditions: unknown condition group or name 'rain' (choose from ablation, weather, all"),
     (["--condition", "Night", "--conditions", "all"], "--condition and --conditions are separate runs"),
 ])
 def test_a_bad_condition_is_a_usage_error(args, line, cli, tmp_path):
@@ -117,4 +128,8 @@ def test_sim_flies_a_condition_and_writes_its_rows(cli, lander_policy_file, tmp_
     rows = json.loads(out)["rows"]
     assert [tuple(r) for r in rows] == [ROW_KEYS] and rows[0]["condition"] == "Thermal"
     assert rows[0]["lost"] == 1 and rows[0]["success_rate"] == 0.0 and rows[0]["frame_tpr"] == 0.0
-    assert json.loads((tmp_path / "o" / "conditions.json").read_text()) == {"rows": rows}
+    assert json.loads((tmp_path / "o" / "conditions.json").read_text()) == {"trials": 1, "rows": rows}
+    assert (tmp_path / "o" / "conditions.md").read_text().splitlines() == [
+        "| Condition | Success | Mean deviation (m) | p95 deviation (m) | Lost | Bridged | Frame TPR |",
+        "|:---|---:|---:|---:|---:|---:|---:|",
+        f"| Thermal | 0.000 | - | - | 1 | {rows[0]['bridged_share']:.3f} | 0.000 |"]

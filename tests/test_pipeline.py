@@ -63,6 +63,7 @@ def test_pipeline_runs_resumes_and_reports(cli, tmp_path, tiny_config, finished)
                   "lander", "land_sim", "land_sim_wind"):
         assert by_stage[stage] == "done", (stage, by_stage)
     assert by_stage["ablation"] == "disabled" and by_stage["land_perception"] == "disabled"
+    assert by_stage["land_conditions"] == "disabled"  # it needs perception in the loop
     assert json.loads((ref / "land_sim_wind" / "sim.json").read_text())["trials"] == 3
     assert (ref / "capture" / "ground_truth.csv").exists()
     assert (ref / "dataset_aug" / "labels.csv").exists()

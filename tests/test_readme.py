@@ -19,12 +19,14 @@ Miniature sizes: each command line is changed as MINIATURE says, nothing else:
 - ``--frames N`` -> at most 12, ``--test-frames N`` -> at most 4, ``--epochs E`` -> 1,
   ``--copies K`` -> at most 1, ``--episodes N`` -> at most 20, ``--trials N`` -> at most 5,
   ``--image-size WxH`` (and its old spelling ``--resolution``) -> 320x240 when larger;
-- ``--lander-episodes N`` -> at most 20, ``--lander-trials N`` -> at most 5, ``--perception-trials N`` ->
-  at most 1;
+- ``--lander-episodes N`` -> at most 20, ``--lander-trials N`` -> at most 5, ``--perception-trials N`` and
+  ``--condition-trials N`` -> at most 1;
 - ``artuga pipeline`` without ``--frames`` gets ``--frames 12 --test-frames 4 --epochs 1``, without
   ``--lander-episodes`` ``--lander-episodes 20``, without ``--lander-trials`` ``--lander-trials 5``,
-  without ``--perception-trials`` ``--perception-trials 1`` (its lander trains for up to 600 episodes
-  and its lander stages fly 1000 + 1000 + 20 landings by default, the perception ones rendered);
+  without ``--perception-trials`` ``--perception-trials 1``, without ``--condition-trials``
+  ``--condition-trials 1`` and without ``--conditions`` ``--conditions Thermal`` (its lander trains for up
+  to 600 episodes and its lander stages fly 1000 + 1000 + 20 landings and one per condition by default,
+  the perception ones rendered);
   ``artuga land train`` without ``--episodes`` gets ``--episodes 20``;
   ``artuga train`` without ``--epochs`` or ``--resume`` gets ``--epochs 1``, and trains the tiny
   preset where the line says ``--preset paper`` (the same code, 40x fewer parameters);
@@ -63,12 +65,13 @@ INPUTS = {  # files the README assumes the reader brings: small valid ones (a CO
                      {"image_id": 2, "category_id": 1, "bbox": [30, 20, 10, 10], "score": 0.3}],
 }
 CAPS = {"--frames": 12, "--test-frames": 4, "--copies": 1, "--episodes": 20, "--trials": 5, "--lander-trials": 5,
-        "--perception-trials": 1, "--lander-episodes": 20}
+        "--perception-trials": 1, "--condition-trials": 1, "--lander-episodes": 20}
 #: what a README `artuga pipeline` line gets when it does not say (and .ci/run's step 1 uses)
 PIPELINE_MINIATURE = {"--frames": f"{CAPS['--frames']} --test-frames {CAPS['--test-frames']} --epochs 1",
                       "--lander-episodes": str(CAPS["--lander-episodes"]),
                       "--lander-trials": str(CAPS["--lander-trials"]),
-                      "--perception-trials": str(CAPS["--perception-trials"])}
+                      "--perception-trials": str(CAPS["--perception-trials"]),
+                      "--condition-trials": str(CAPS["--condition-trials"]), "--conditions": "Thermal"}
 
 
 @dataclass
@@ -195,9 +198,11 @@ def test_ci_runs_the_quick_start_at_the_readme_tests_miniature_size():
 def test_miniature_rules():
     assert miniature("scripts/setup.sh && .venv/bin/artuga pipeline --out demo      # set up") == \
         "true && artuga pipeline --out demo --frames 12 --test-frames 4 --epochs 1 --lander-episodes 20 " \
-        "--lander-trials 5 --perception-trials 1"
-    assert miniature("artuga pipeline --out d --frames 40 --lander-trials 200 --perception-trials=0") == \
-        "artuga pipeline --out d --frames 12 --lander-trials 5 --perception-trials=0 --lander-episodes 20"
+        "--lander-trials 5 --perception-trials 1 --condition-trials 1 --conditions Thermal"
+    assert miniature("artuga pipeline --out d --frames 40 --lander-trials 200 --perception-trials=0 "
+                     "--condition-trials 3 --conditions all") == \
+        "artuga pipeline --out d --frames 12 --lander-trials 5 --perception-trials=0 --condition-trials 1 " \
+        "--conditions all --lander-episodes 20"
     assert miniature("scripts/setup.sh --dev && .venv/bin/python -m pytest -q") == "true && true"
     assert miniature("artuga synth --out c --frames 914 --resolution 1440x1080") == \
         "artuga synth --out c --frames 12 --resolution 320x240"

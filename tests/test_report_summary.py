@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from artuga.core.errors import DataError
 from artuga.datasets.synth.preview import LABEL_FONT, LABEL_SCALE, label_box, label_tile
+from artuga.model.lander.closed_loop import conditions_markdown
 from artuga.report import write_report
 from artuga.report_summary import summary_rows, worst_condition
 
@@ -49,6 +50,11 @@ def make_run(out: Path) -> Path:
     write_json(out / "land_sim" / "sim.json", {"trials": 5, "success_rate": 0.8, "mean_deviation_m": 0.1})
     write_json(out / "land_sim_wind" / "sim.json", {"trials": 5, "success_rate": 0.6, "mean_deviation_m": 0.2})
     write_json(out / "land_perception" / "sim.json", {"trials": 1, "success_rate": 0.0, "mean_deviation_m": None})
+    loop = [{"condition": c, "success_rate": r, "mean_deviation_m": d, "p95_deviation_m": d, "lost": 0,
+             "bridged_share": 0.0, "frame_tpr": 0.9} for c, r, d in (("LiDAR", 1.0, 0.1), ("Thermal", 0.5, 0.3),
+                                                                    ("Night", 0.5, 0.2))]
+    write_json(out / "land_conditions" / "conditions.json", {"trials": 2, "rows": loop})
+    (out / "land_conditions" / "conditions.md").write_text(conditions_markdown(loop))
     (out / "run").mkdir()
     (out / "run" / "results.csv").write_text(RESULTS_HEADER + "\n" + "\n".join(
         f"{e},0.0003,{1 / e:.3f},0.1,0.8,{1.2 / e:.3f},0.1,1.1,0.5,0.2,0.4,{e / 3:.3f},,{e / 4:.3f},{e / 8:.3f},2"
@@ -82,6 +88,8 @@ def test_summary_puts_ours_beside_the_paper_and_marks_met(run):
     assert rows["Lander success, no wind"] == ("80% of 5 flights", "not reported", None, "land_sim/sim.json")
     assert rows["Lander success, 4 m/s wind with gusts"][:3] == ("60% of 5 flights", "not reported", None)
     assert rows["Lander success, detector in the loop"][:3] == ("0% of 1 flight", "not reported", None)
+    assert rows["Lander success, detector in the loop, worst condition (Thermal of 3)"] == (
+        "50% of 2 flights", "not reported", None, "land_conditions/conditions.json")
     assert rows["Lander mean landing deviation, 4 m/s wind (lower is better)"][:3] == (
         "0.20 m", "0.25 m (3 real flights)", True)
 
@@ -97,13 +105,14 @@ def test_worst_condition_comes_from_the_ablation_table_when_it_is_lower(run):
 
 def test_summary_of_a_run_without_the_condition_tables_or_the_lander(run):
     for p in ("eval_ablation/ablation.json", "eval_weather/weather.json", "land_sim/sim.json",
-              "land_sim_wind/sim.json", "land_perception/sim.json"):
+              "land_sim_wind/sim.json", "land_perception/sim.json", "land_conditions/conditions.json"):
         (run / p).unlink()
     rows = by_quantity(run)
     assert rows["Detector AP50, worst condition"] == ("not run", "not reported", None, "no ablation or weather table")
     assert rows["Lander mean landing deviation, 4 m/s wind (lower is better)"][0] == "not run"
     assert rows["Lander success, no wind"][:3] == ("not run", "not reported", None)
     assert rows["Lander success, detector in the loop"][:3] == ("not run", "not reported", None)
+    assert rows["Lander success, detector in the loop, worst condition"][:2] == ("not run", "not reported")
 
 
 def test_page_opens_with_the_summary_and_folds_configuration_and_raw_tables(page):
@@ -116,6 +125,12 @@ def test_page_opens_with_the_summary_and_folds_configuration_and_raw_tables(page
     assert "train_loss" not in page.replace(folded[1], "")  # the per-epoch table only folded away
     for needed in ("artuga pipeline report", "data:image", "metrics.md", "Weather (Table III)"):
         assert needed in page
+
+
+def test_page_shows_the_closed_loop_conditions_table(page):
+    section = page[page.index("Lander in the loop under sensor failure and weather"):]
+    assert "conditions.md" in section[:400]
+    assert re.search(r"<td>Thermal</td>\s*<td>0.500</td>\s*<td>0.300</td>", section)
 
 
 def test_training_curves_are_an_embedded_png(page):

@@ -236,14 +236,15 @@ def sim_cmd(
     condition: str | None = typer.Option(None, "--condition", metavar="NAME", help="With --detector: apply "
                                          "this condition of `artuga eval` (an --ablation or --weather row, or "
                                          "Night) to every frame."),
-    conditions: str | None = typer.Option(None, "--conditions", metavar="GROUPS", help="With --detector: fly "
-                                          "every row of ablation, weather (comma-separated) or all (with Night)."),
+    conditions: str | None = typer.Option(None, "--conditions", metavar="ROWS", help="Closed-loop rows: "
+                                          "ablation, weather, all (with Night) or row names, comma-separated. "
+                                          "With --detector: fly each of them in one run."),
     state_filter: bool = filter_option("With --detector (the RTK-like position is used as it is)."),
     bridge: int = bridge_option(),
     threads: int | None = threads_option("With --detector; 1 detects several times faster on a loaded machine "
                                          "(measured)."),
     out: Path | None = typer.Option(None, "--out", help="Folder for sim.json, trials.csv, trajectories.png "
-                                    "(conditions.json with --condition/--conditions)."),
+                                    "(conditions.json and conditions.md with --condition/--conditions)."),
     overwrite: bool = overwrite_option(),
     record: Path | None = RECORD,
     live: bool = live_option("Flights follow one another; sent once they are flown."),
@@ -330,8 +331,8 @@ def parse_conditions(condition: str | None, groups: str | None, detector: Path |
 
 
 def run_conditions(pol, observer, rows, trials, opts, seed, starts, filter_opts, out, overwrite, as_json) -> None:
-    """Fly every row; one line per condition, conditions.json in --out, {"rows": [...]} with --json."""
-    from artuga.model.lander.closed_loop import fly_conditions
+    """Fly every row; one line per condition, conditions.json and .md in --out, {"rows": [...]} with --json."""
+    from artuga.model.lander.closed_loop import conditions_markdown, fly_conditions
 
     table = fly_conditions(pol, observer, rows, trials, opts, seed, starts, filter_opts,
                            progress=lambda it, total, desc: progress(it, total, desc))
@@ -346,7 +347,9 @@ def run_conditions(pol, observer, rows, trials, opts, seed, starts, filter_opts,
         from artuga.core.io import atomic_dir
 
         with atomic_dir(out, overwrite=overwrite) as tmp:
-            (tmp / "conditions.json").write_text(json.dumps({"rows": table}, indent=2) + "\n", encoding="utf-8")
+            (tmp / "conditions.json").write_text(json.dumps({"trials": trials, "rows": table}, indent=2) + "\n",
+                                                 encoding="utf-8")
+            (tmp / "conditions.md").write_text(conditions_markdown(table), encoding="utf-8")
     if as_json:
         emit_json({"rows": table})
 

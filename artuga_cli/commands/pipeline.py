@@ -70,6 +70,15 @@ def pipeline(
     perception_trials: int | None = typer.Option(None, "--perception-trials", min=0,
                                                  help="Flights with rendering, fusion and the trained ViTAL in "
                                                       "the loop (default 20; 0 skips the stage)."),
+    condition_trials: int | None = typer.Option(None, "--condition-trials", min=0,
+                                                help="Flights per condition of land_conditions: the detector "
+                                                     "in the loop under each sensor-failure and weather row "
+                                                     "(default 1; 0 skips the stage, as --perception-trials 0 "
+                                                     "does)."),
+    conditions: str | None = typer.Option(None, "--conditions", metavar="ROWS",
+                                          help="Closed-loop rows: ablation, weather, all (with Night) or "
+                                               "row names, comma-separated. Those land_conditions flies "
+                                               "(default all)."),
     seed: int | None = seed_option(None, help="Random seed: of every stage; not given: the config's, else 0."),
     workers: int | None = workers_option(help="Worker processes (output does not depend on it). Of synth, fuse "
                                          "and augment."),
@@ -90,12 +99,21 @@ def pipeline(
     """
     from artuga.pipeline import PipelineConfig, run_pipeline
 
+    if conditions is not None:
+        from artuga.model.lander.conditions import condition_group
+
+        try:
+            condition_group(conditions)
+        except ValueError as exc:
+            raise UsageError(f"--conditions: {exc}") from exc
+
     cfg = PipelineConfig.from_yaml(config) if config is not None else PipelineConfig()
     for key, value in (("frames", frames), ("test_frames", test_frames), ("epochs", epochs), ("seed", seed),
                        ("workers", workers), ("executor", _given(ctx, "executor", executor.value)),
                        ("ray_address", ray_address), ("lander_episodes", lander_episodes),
                        ("lander_trials", lander_trials),
-                       ("lander_perception_trials", perception_trials)):
+                       ("lander_perception_trials", perception_trials),
+                       ("lander_condition_trials", condition_trials), ("lander_conditions", conditions)):
         if value is not None:
             setattr(cfg, key, value)
     stages = [s.strip() for s in only.split(",")] if only else None

@@ -25,6 +25,10 @@ from artuga.model.lander.tracker import FilterOptions
 Progress = Callable[[Iterator[int], int, str], Iterator[int]]
 ROW_KEYS = ("condition", "success_rate", "mean_deviation_m", "p95_deviation_m", "lost", "bridged_share",
             "frame_tpr")
+#: (key, header) of the Markdown table (conditions.md), after the condition
+COLUMNS = [("success_rate", "Success"), ("mean_deviation_m", "Mean deviation (m)"),
+           ("p95_deviation_m", "p95 deviation (m)"), ("lost", "Lost"), ("bridged_share", "Bridged"),
+           ("frame_tpr", "Frame TPR")]
 
 
 def condition_row(label: str, trials: list, frame_tpr: float | None) -> dict[str, Any]:
@@ -33,6 +37,13 @@ def condition_row(label: str, trials: list, frame_tpr: float | None) -> dict[str
     return {"condition": label, "success_rate": s["success_rate"], "mean_deviation_m": s["mean_deviation_m"],
             "p95_deviation_m": s["p95_deviation_m"], "lost": int(s["outcomes"].get("lost", 0)),
             "bridged_share": bridged_share(trials), "frame_tpr": frame_tpr}
+
+
+def conditions_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The rows of :func:`fly_conditions` as a Markdown table (conditions.md)."""
+    from artuga.metrics.tables import rows_to_markdown
+
+    return rows_to_markdown(rows, COLUMNS)
 
 
 def fly_conditions(policy: Policy, observer, rows: Sequence[LoopCondition], trials: int, opts: FlightOptions,

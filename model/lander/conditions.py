@@ -78,15 +78,36 @@ def find_condition(name: str) -> LoopCondition:
     raise ValueError(f"unknown condition {name!r} (choose from {', '.join(condition_names())})")
 
 
+def _split_list(text: str) -> list[str]:
+    """Split at the commas outside brackets ("Fog [10%,50%]" is one name)."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += (ch == "[") - (ch == "]")
+        if ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    return [*parts, text[start:]]
+
+
 def condition_group(spec: str) -> list[LoopCondition]:
-    """'ablation', 'weather', 'all' or a comma-separated list of the first two -> their rows, in order
-    (each once, Night with 'all'); ValueError otherwise."""
-    parts = [p.strip().lower() for p in spec.split(",") if p.strip()]
-    bad = [p for p in parts if p not in GROUPS]
-    if not parts or bad:
-        raise ValueError(f"unknown condition group {bad[0] if bad else spec!r} (choose from {', '.join(GROUPS)}, "
-                         "comma-separated)")
-    if "all" in parts:
-        return all_rows()
-    rows = [*(ablation_rows() if "ablation" in parts else []), *(weather_rows() if "weather" in parts else [])]
-    return rows
+    """'ablation', 'weather', 'all' or row names (:func:`condition_names`), comma-separated -> their
+    rows, in table order (each once, Night with 'all'); ValueError otherwise."""
+    parts = [p.strip() for p in _split_list(spec) if p.strip()]
+    if not parts:
+        raise ValueError(f"no condition group or name in {spec!r} (choose from {', '.join(GROUPS)} or a row name)")
+    wanted: set[str] = set()
+    for part in parts:
+        group = part.lower()
+        if group == "all":
+            wanted.update(condition_names())
+        elif group == "ablation":
+            wanted.update(r.label for r in ablation_rows())
+        elif group == "weather":
+            wanted.update(r.label for r in weather_rows())
+        else:
+            try:
+                wanted.add(find_condition(part).label)
+            except ValueError:
+                raise ValueError(f"unknown condition group or name {part!r} (choose from {', '.join(GROUPS)}, "
+                                 f"or {', '.join(condition_names())}; comma-separated)") from None
+    return [row for row in all_rows() if row.label in wanted]
