@@ -29,12 +29,33 @@ if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
 fi
 
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
-"$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
-# CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
-"$VENV/bin/python" -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
-"$VENV/bin/python" -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 \
-  | grep -v -e 'is ignored' -e '^ *$' -e '\*\*\*\*' -e '!!' -e 'editable' -e 'Please be careful' -e 'to import/use' \
-    -e 'with strategy' -e 'Distutils' -e 'SetuptoolsDeprecationWarning' || true
+
+# uv installs what pip would (same requirements, same indexes, pip's configuration passed on), in a
+# fraction of pip's time; pip is the fallback when uv cannot be had or fails. ARTUGA_PIP=1 forces pip.
+uv_install() {
+  [ -z "${ARTUGA_PIP:-}" ] || return 1
+  [ -x "$VENV/bin/uv" ] || "$VENV/bin/python" -m pip install -q uv >/dev/null 2>&1 || return 1
+  local -a args
+  mapfile -t args < <("$VENV/bin/python" "$(dirname "$0")/pip_config_for_uv.py") || return 1
+  local cert
+  cert="$("$VENV/bin/python" -m pip config get global.cert 2>/dev/null || true)"
+  # --compile-bytecode: pip compiles what it installs; without it, an interpreter started with
+  # PYTHONDONTWRITEBYTECODE set would compile torch's sources at every start
+  SSL_CERT_FILE="${cert:-${SSL_CERT_FILE:-}}" "$VENV/bin/uv" pip install -q --compile-bytecode \
+    --python "$VENV/bin/python" "${args[@]}" "$@"
+}
+pip_install() {
+  "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
+  # CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
+  "$VENV/bin/python" -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
+  "$VENV/bin/python" -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 \
+    | grep -v -e 'is ignored' -e '^ *$' -e '\*\*\*\*' -e '!!' -e 'editable' -e 'Please be careful' -e 'to import/use' \
+      -e 'with strategy' -e 'Distutils' -e 'SetuptoolsDeprecationWarning' || true
+}
+if ! uv_install torch==2.13.0 -e ".${extra}" --config-setting editable_mode=strict; then
+  [ -n "${ARTUGA_PIP:-}" ] || echo "setup: uv could not install; installing with pip (slower)" >&2
+  pip_install
+fi
 # fail here, not in the first command, when something the commands import is missing
 "$VENV/bin/python" -c "import artuga, torch, open3d, cv2, onnx, onnxruntime; import artuga.app
 print('artuga', artuga.__version__, 'ready in $VENV', file=__import__('sys').stderr)"

@@ -5,6 +5,10 @@
 #   .venv/bin/python -m pytest  the unit tier alone (day-to-day work; `-m slow` for the slow tier)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Bytecode caches on: the suite and the pipeline start hundreds of interpreters, and with
+# PYTHONDONTWRITEBYTECODE set each one would compile artuga's and the tests' sources again
+# (__pycache__ is ignored by git).
+unset PYTHONDONTWRITEBYTECODE
 if [ -z "${ARTUGA_TEST_DATA:-}" ] && [ -d ../shared/data ]; then
   export ARTUGA_TEST_DATA="$(cd ../shared/data && pwd)"
 fi
