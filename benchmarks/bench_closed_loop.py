@@ -147,6 +147,7 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true", help="keep the finished cells of results/NAME.json")
     ap.add_argument("--note", default=None, help="a line stored with the result (e.g. 'small run')")
     args = ap.parse_args()
+    import torch
     from artuga.model.lander.conditions import condition_group
     from artuga.model.lander.policy import save_policy
 
@@ -173,6 +174,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         policy_path = args.policy
         if policy_path is None:
+            torch.set_num_threads(args.threads)  # the DQN trains fastest on one thread (docs/lander.md)
             policy_path = Path(tmp) / "lander.pt"
             save_policy(policy_path, default_policy())
         with ProcessPoolExecutor(max(1, args.jobs), mp_context=get_context("spawn"), initializer=_init_worker,
