@@ -57,3 +57,41 @@ def closed_loop_head(r: Result) -> str:
     counts = "/".join(str(c) for c in sorted({_flights(r, d) for d in r["detectors"]}))
     return (f"mean success over {conditions} conditions {100 * sum(on) / max(1, len(on)):.0f} % with the state "
             f"filter, {100 * sum(off) / max(1, len(off)):.0f} % without ({counts} flights each)")
+
+
+HEADLINE_FLIGHTS = 10  # fewer flights per condition give no column in the README's results table
+
+
+def loop_detector(r: Result) -> dict | None:
+    """The checkpoint behind the README's closed-loop column: the one with the most flights (at least
+    HEADLINE_FLIGHTS; None when no checkpoint has flown that many)."""
+    flown = [d for d in r["detectors"] if d["rows"] and _flights(r, d) >= HEADLINE_FLIGHTS]
+    return max(flown, key=lambda d: _flights(r, d)) if flown else None
+
+
+def with_loop_column(md: str, r: Result) -> str:
+    """A README results table (bench_robustness.markdown) with a column "Landing in the loop": the
+    landing success of ``loop_detector`` under that row's condition, with the filter / without it."""
+    d = loop_detector(r)
+    rows = {e["condition"]: e for e in d["rows"]} if d else {}
+    out = []
+    for line in md.splitlines():
+        if line.startswith("| Condition |"):
+            line += " Landing in the loop |"
+        elif line.startswith("|:---|"):
+            line += "---:|"
+        elif line.startswith("| "):
+            e = rows.get(line[2:].split(" | ", 1)[0])
+            f, n = (e["filter"] or EMPTY, e["no_filter"] or EMPTY) if e else (EMPTY, EMPTY)
+            a, b = (pct(h["success_rate"], 0) or "-" for h in (f, n))
+            line += f" {'-' if a == b == '-' else f'{a} / {b}'} |"
+        out.append(line)
+    return "\n".join(out) + ("\n" if md.endswith("\n") else "")
+
+
+def loop_column_note(r: Result) -> str:
+    d = loop_detector(r)
+    return (f"Landing in the loop: landing success with the detector deciding every waypoint under that "
+            f"row's condition, with the state filter / without it: {_flights(r, d)} flights from "
+            f"{r['start_z_m'][0]:g}-{r['start_z_m'][1]:g} m with `{Path(d['checkpoint']).name}` "
+            f"(`benchmarks/results/closed_loop.json`)." if d else "")

@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from artuga.core.errors import ArtugaError, DataError, UsageError  # noqa: E402
 from artuga.core.io import write_text_atomic  # noqa: E402
 from bench_robustness import markdown  # noqa: E402
+from table_closed_loop import loop_column_note, loop_detector, with_loop_column  # noqa: E402
 from table_format import provenance  # noqa: E402
 from table_robustness import experiment_row, experiments, is_experiment  # noqa: E402
 from table_sections import SECTIONS  # noqa: E402
@@ -34,6 +35,7 @@ README = ROOT / "README.md"
 START, END = "<!-- results-table:start -->", "<!-- results-table:end -->"
 SUITE_START, SUITE_END = "<!-- suite-table:start -->", "<!-- suite-table:end -->"
 HEADLINE = "robustness"  # the result behind the README's one results table
+LOOP = "closed_loop"  # the result behind its closed-loop column
 SUITE = "suite"  # the result behind the README's Development figures
 COMMAND = "python benchmarks/tables.py"
 
@@ -118,14 +120,23 @@ def headline(results: dict[str, dict[str, Any]], folder: Path) -> str:
     if HEADLINE not in results:
         raise DataError("missing; the README's results table is built from it", folder / f"{HEADLINE}.json")
 
+    loop = results.get(LOOP)
+    if loop is not None and _rendered(folder, LOOP, loop_detector, loop) is None:
+        loop = None  # nothing flown yet
+
     def build(r: dict[str, Any]) -> str:
         cap = r["captures"]["heldout"]
+        tables = [markdown(r["table2"], "Modality failure (paper Table II), the row names the modalities left on"),
+                  markdown(r["table3"], "Weather (paper Table III)")]
+        if loop is not None:
+            tables = [_rendered(folder, LOOP, lambda c, t=t: with_loop_column(t, c), loop) for t in tables]
         return "\n".join([
-            markdown(r["table2"], "Modality failure (paper Table II), the row names the modalities left on"),
-            markdown(r["table3"], "Weather (paper Table III)"),
+            *tables,
             f"Measured on {provenance(r)}: training seeds {', '.join(map(str, r['seeds']))}, held-out capture of "
             f"{cap['frames']} frames (seed {cap['seed']}); `benchmarks/results/{HEADLINE}.json`, all tables in "
-            "[benchmarks/README.md](benchmarks/README.md).", ""])
+            "[benchmarks/README.md](benchmarks/README.md)."
+            + (f" {_rendered(folder, LOOP, loop_column_note, loop)} Measured on {provenance(loop)}."
+               if loop is not None else ""), ""])
 
     return _rendered(folder, HEADLINE, build, results[HEADLINE])
 

@@ -165,3 +165,34 @@ def test_write_result_records_the_commit(tmp_path, monkeypatch):
     assert data["value"] == 1 and data["commit"] in (head, f"{head}-dirty") and "date" not in data
     path = machine.write_result("undated", {"value": 2})
     assert json.loads(path.read_text())["date"].endswith(" UTC")
+
+
+def _loop_row(condition: str, on: float | None, off: float | None) -> dict:
+    def half(rate):
+        return None if rate is None else {"condition": condition, "success_rate": rate, "mean_deviation_m": 0.1,
+                                          "p95_deviation_m": 0.2, "lost": 0, "bridged_share": 0.0, "frame_tpr": 1.0}
+    return {"condition": condition, "filter": half(on), "no_filter": half(off), "seconds": 1.0}
+
+
+@pytest.mark.parametrize("flights, shown", [(30, True), (2, False)])
+def test_the_results_table_gains_the_closed_loop_column(fresh, flights, shown):
+    """With a closed-loop run of enough flights, each Table II/III row shows its landing success (filter /
+    none); a row not flown (yet) shows '-'; a run of a few flights gives no column."""
+    loop = {"machine": {"cpu": "AMD EPYC", "cores": 2, "date": "2026-12-21 19:00 UTC"}, "commit": "abc1234",
+            "test_seed": 1, "flights": [flights, 3], "start_z_m": [3.0, 8.0], "bridge": 3, "policy": "p",
+            "detectors": [{"checkpoint": "/w/best.pt", "flights": flights, "rows": [
+                              _loop_row("LiDAR", 1.0, 0.9), _loop_row("Fog [90%,100%]", 0.97, None)]},
+                          {"checkpoint": "/w/other.pt", "flights": 3, "rows": [_loop_row("LiDAR", 0.0, 0.0)]}],
+            "complete": False}
+    (fresh["results"] / "closed_loop.json").write_text(json.dumps(loop))
+    assert run(fresh) == (0, "")
+    region = fresh["readme"].read_text().split(tables.START)[1].split(tables.END)[0]
+    lines = region.splitlines()
+    if not shown:
+        assert "Landing in the loop" not in region
+        return
+    assert sum(line.endswith("| Landing in the loop |") for line in lines) == 2
+    assert next(x for x in lines if x.startswith("| LiDAR |")).endswith("| 100 % / 90 % |")
+    assert next(x for x in lines if x.startswith("| Fog [90%,100%] |")).endswith("| 97 % / - |")
+    assert next(x for x in lines if x.startswith("| Thermal |")).endswith("| - |")
+    assert "30 flights from 3-8 m with `best.pt`" in region and "commit abc1234" in region
