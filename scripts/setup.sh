@@ -35,8 +35,10 @@ fi
 uv_install() {
   [ -z "${ARTUGA_PIP:-}" ] || return 1
   [ -x "$VENV/bin/uv" ] || "$VENV/bin/python" -m pip install -q uv >/dev/null 2>&1 || return 1
+  local listed
+  listed="$("$VENV/bin/python" scripts/pip_config_for_uv.py)" || return 1  # (this script cd'd to the root)
   local -a args
-  mapfile -t args < <("$VENV/bin/python" "$(dirname "$0")/pip_config_for_uv.py") || return 1
+  mapfile -t args <<< "$listed"
   local cert
   cert="$("$VENV/bin/python" -m pip config get global.cert 2>/dev/null || true)"
   # --compile-bytecode: pip compiles what it installs; without it, an interpreter started with
