@@ -65,3 +65,4 @@ nav:
           - experiments/lander-vs-sb3.md
           - experiments/lander-choices.md
           - experiments/lander-perception.md
+          - experiments/closed-loop-conditions.md

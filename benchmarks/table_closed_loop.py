@@ -93,5 +93,5 @@ def loop_column_note(r: Result) -> str:
     d = loop_detector(r)
     return (f"Landing in the loop: landing success with the detector deciding every waypoint under that "
             f"row's condition, with the state filter / without it: {_flights(r, d)} flights from "
-            f"{r['start_z_m'][0]:g}-{r['start_z_m'][1]:g} m with `{Path(d['checkpoint']).name}` "
+            f"{r['start_z_m'][0]:g}-{r['start_z_m'][1]:g} m with one detector, `{Path(d['checkpoint']).name}` "
             f"(`benchmarks/results/closed_loop.json`)." if d else "")

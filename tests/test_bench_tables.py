@@ -195,4 +195,4 @@ def test_the_results_table_gains_the_closed_loop_column(fresh, flights, shown):
     assert next(x for x in lines if x.startswith("| LiDAR |")).endswith("| 100 % / 90 % |")
     assert next(x for x in lines if x.startswith("| Fog [90%,100%] |")).endswith("| 97 % / - |")
     assert next(x for x in lines if x.startswith("| Thermal |")).endswith("| - |")
-    assert "30 flights from 3-8 m with `best.pt`" in region and "commit abc1234" in region
+    assert "30 flights from 3-8 m with one detector, `best.pt`" in region and "commit abc1234" in region
