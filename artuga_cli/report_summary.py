@@ -87,8 +87,9 @@ def paper_row(table: str, condition: str) -> dict[str, Any]:
     return next((r for r in rows if r["condition"] == condition), {})
 
 
-def _rows_of(path: Path) -> list[dict[str, Any]]:
-    data = read_json(path)
+def _rows_of(path: Path, data: Any = None) -> list[dict[str, Any]]:
+    """The ``rows`` of the JSON table at ``path`` (``data``: its content, when already read)."""
+    data = read_json(path) if data is None else data
     rows = data.get("rows") if isinstance(data, dict) else None
     if not isinstance(rows, list) or not all(isinstance(r, dict) and "condition" in r for r in rows):
         raise DataError('expected {"rows": [{"condition": ..., ...}, ...]}', path)
@@ -143,6 +144,11 @@ def detector_summary(out: Path) -> list[SummaryRow]:
                                  source + _images(wrow))
 
 
+def _of_flights(trials: Any) -> str:
+    """' of N flights' (' of 1 flight'); '' when the count is not an integer."""
+    return f" of {trials} flight{'s' if trials != 1 else ''}" if isinstance(trials, int) else ""
+
+
 def lander_summary(out: Path) -> list[SummaryRow]:
     """Success rate of each lander simulation, then the mean landing deviation in wind."""
     rows = []
@@ -155,8 +161,7 @@ def lander_summary(out: Path) -> list[SummaryRow]:
         if sim is not None:
             sims[folder] = sim
         rate, trials = (_number(sim.get("success_rate")), sim.get("trials")) if sim else (None, None)
-        ours = "not run" if sim is None else _fmt(None if rate is None else 100 * rate, 0, "%") + (
-            f" of {trials} flight{'s' if trials != 1 else ''}" if isinstance(trials, int) else "")
+        ours = "not run" if sim is None else _fmt(None if rate is None else 100 * rate, 0, "%") + _of_flights(trials)
         rows.append(SummaryRow(f"Lander success, {label}", ours, NOT_REPORTED, None, f"{folder}/sim.json"))
     rows.append(_worst_loop_condition(out))
     wind = sims.get("land_sim_wind")
@@ -175,13 +180,12 @@ def _worst_loop_condition(out: Path) -> SummaryRow:
     if not path.is_file():
         return SummaryRow("Lander success, detector in the loop, worst condition", "not run", NOT_REPORTED, None,
                           source)
-    rows = [r for r in _rows_of(path) if _number(r.get("success_rate")) is not None]
+    data = read_json(path)
+    rows = [r for r in _rows_of(path, data) if _number(r.get("success_rate")) is not None]
     if not rows:
         raise DataError("no row has a success_rate", path)
     worst = min(rows, key=lambda r: float(r["success_rate"]))
-    trials = read_json(path).get("trials")
-    ours = _fmt(100 * float(worst["success_rate"]), 0, "%") + (
-        f" of {trials} flight{'s' if trials != 1 else ''}" if isinstance(trials, int) else "")
+    ours = _fmt(100 * float(worst["success_rate"]), 0, "%") + _of_flights(data.get("trials"))
     return SummaryRow(f"Lander success, detector in the loop, worst condition ({worst['condition']} of "
                       f"{len(rows)})", ours, NOT_REPORTED, None, source)
 

@@ -24,11 +24,14 @@ def _flights(r: Result, d: dict) -> int:
     return d.get("flights", r["flights"])  # results before per-checkpoint counts kept one at the top
 
 
+def _counts(r: Result, sep: str) -> str:
+    """The checkpoints' flight counts, each once, ascending: '40' or '30, 100'."""
+    return sep.join(str(c) for c in sorted({_flights(r, d) for d in r["detectors"]}))
+
+
 def closed_loop_body(r: Result) -> str:
     """Per checkpoint: one row per condition, each figure with the filter / without it."""
-    counts = sorted({_flights(r, d) for d in r["detectors"]})
-    each = ", ".join(str(c) for c in counts)
-    out = [f"{each} flights per condition and filter setting from {r['start_z_m'][0]:g}-"
+    out = [f"{_counts(r, ', ')} flights per condition and filter setting from {r['start_z_m'][0]:g}-"
            f"{r['start_z_m'][1]:g} m, the pad in view, no wind; the filter bridges up to {r['bridge']} decisions; "
            f"policy: {r['policy']}. Each cell: with the filter / without it."
            + ("" if r.get("complete", True) else " *The run is not finished: the rows shown are the cells "
@@ -54,9 +57,8 @@ def closed_loop_head(r: Result) -> str:
     on = [e["filter"]["success_rate"] for e in rows if e.get("filter")]
     off = [e["no_filter"]["success_rate"] for e in rows if e.get("no_filter")]
     conditions = len({e["condition"] for e in rows})
-    counts = "/".join(str(c) for c in sorted({_flights(r, d) for d in r["detectors"]}))
     return (f"mean success over {conditions} conditions {100 * sum(on) / max(1, len(on)):.0f} % with the state "
-            f"filter, {100 * sum(off) / max(1, len(off)):.0f} % without ({counts} flights each)")
+            f"filter, {100 * sum(off) / max(1, len(off)):.0f} % without ({_counts(r, '/')} flights each)")
 
 
 HEADLINE_FLIGHTS = 10  # fewer flights per condition give no column in the README's results table

@@ -95,15 +95,11 @@ def condition_group(spec: str) -> list[LoopCondition]:
     parts = [p.strip() for p in _split_list(spec) if p.strip()]
     if not parts:
         raise ValueError(f"no condition group or name in {spec!r} (choose from {', '.join(GROUPS)} or a row name)")
+    groups = dict(zip(GROUPS, (ablation_rows, weather_rows, all_rows), strict=True))
     wanted: set[str] = set()
     for part in parts:
-        group = part.lower()
-        if group == "all":
-            wanted.update(condition_names())
-        elif group == "ablation":
-            wanted.update(r.label for r in ablation_rows())
-        elif group == "weather":
-            wanted.update(r.label for r in weather_rows())
+        if part.lower() in groups:
+            wanted.update(r.label for r in groups[part.lower()]())
         else:
             try:
                 wanted.add(find_condition(part).label)
