@@ -27,8 +27,7 @@ import json
 import sys
 import tempfile
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from multiprocessing import get_context
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Any
 
@@ -148,6 +147,7 @@ def main() -> None:
     ap.add_argument("--note", default=None, help="a line stored with the result (e.g. 'small run')")
     args = ap.parse_args()
     import torch
+    from artuga.core.workers import worker_pool
     from artuga.model.lander.conditions import condition_group
     from artuga.model.lander.policy import save_policy
 
@@ -177,8 +177,9 @@ def main() -> None:
             torch.set_num_threads(args.threads)  # the DQN trains fastest on one thread (docs/lander.md)
             policy_path = Path(tmp) / "lander.pt"
             save_policy(policy_path, default_policy())
-        with ProcessPoolExecutor(max(1, args.jobs), mp_context=get_context("spawn"), initializer=_init_worker,
-                                 initargs=(str(policy_path), args.threads)) as pool:
+        # artuga's pool: its workers die with this process (kill -9 included) and are killed on an error
+        with worker_pool(max(1, args.jobs), _init_worker, (str(policy_path), args.threads), start_method="spawn",
+                         single_threaded=args.threads == 1) as pool:
             pending = {pool.submit(fly_cell, c, label, f, n, (lo, hi), args.bridge, args.max_decisions)
                        for c, label, f, n in todo}
             while pending:
