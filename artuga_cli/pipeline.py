@@ -1,7 +1,8 @@
 """`artuga pipeline`: run every stage of the toolkit in order, resumably, ending in report.html.
 
-Each stage is an ordinary artuga command line, run in its own process, which dies with the
-pipeline (kill -9 included). Before a stage runs, ``OUT/.pipeline/<stage>.started.json``
+Each stage is an ordinary artuga command line, run in its own process (forked from the pipeline
+after the heavy imports: artuga_cli.stage_process), which dies with the pipeline (kill -9
+included). Before a stage runs, ``OUT/.pipeline/<stage>.started.json``
 records its settings (its command line, with the output folder as ``{OUT}``, old option
 spellings renamed and without ``--workers``, ``--executor``, ``--ray-address`` and ``--overwrite``,
 which never change outputs);
@@ -41,6 +42,7 @@ from artuga.dialect import rename_deprecated
 from artuga.options import SEED_MAX
 from artuga.pipeline_stages import STAGE_NAMES, Stage, stage_table
 from artuga.report import write_report
+from artuga.stage_process import preload, run_stage
 
 MARKERS = ".pipeline"
 LOCK = "lock"  # MARKERS/LOCK: held while a pipeline runs on the folder
@@ -273,6 +275,7 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
     markers = out / MARKERS
     table = stage_table()
     status: dict[str, Any] = {"config": asdict(cfg), "stages": []}
+    preloaded = False
     for stage in table:
         entry: dict[str, Any] = {"stage": stage.name, "command": stage.command}
         marker, started = markers / f"{stage.name}.json", markers / f"{stage.name}.started.json"
@@ -304,8 +307,11 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
                 argv = argv + extra
             write_text_atomic(started, json.dumps({"settings": settings}))
             log(f"[pipeline] {stage.name}{' (resumed)' if extra is not None else ''}: artuga {' '.join(argv)}")
+            if not preloaded:  # once, before the first stage that runs (artuga_cli.stage_process)
+                preload()
+                preloaded = True
             t0 = time.perf_counter()
-            code = _run_stage(argv + (["--quiet"] if quiet else []), lock)
+            code = run_stage(argv + (["--quiet"] if quiet else []), lock)
             entry.update({"argv": argv, "seconds": round(time.perf_counter() - t0, 2), "exit_code": code})
             if extra is not None:
                 entry["resumed"] = True
@@ -321,39 +327,6 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
         status["stages"].append(entry)
         _write_status(out, status)
     return status
-
-
-def _run_stage(argv: list[str], lock: int) -> int:
-    """Run one artuga command line in a fresh process and return its exit code.
-
-    Each stage gets its own interpreter, as on a user's command line: worker pools that fork
-    (fuse, augment) never inherit another stage's threads, and a crash stays in its stage. The
-    child gets SIGTERM when this process dies (ARTUGA_DIE_WITH_PARENT), is terminated when this one
-    is interrupted, and holds the folder's ``lock`` with us. Its stdout and stderr are relayed to
-    our stderr, so `pipeline --json` keeps stdout clean.
-    """
-    import os
-    import subprocess
-    import sys
-
-    from artuga.core.workers import PARENT_ENV
-
-    env = {**os.environ, PARENT_ENV: str(os.getpid())}
-    proc = subprocess.Popen([sys.executable, "-m", "artuga", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, bufsize=1, env=env, pass_fds=(lock,))
-    assert proc.stdout is not None
-    try:
-        for line in proc.stdout:
-            sys.stderr.write(line)
-        return proc.wait()
-    except BaseException:  # SIGTERM (Terminated), Ctrl-C: the stage goes too, cleaning up after itself
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        raise
 
 
 class _StageFailed(DataError):

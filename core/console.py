@@ -16,9 +16,16 @@ from rich.console import Console
 
 T = TypeVar("T")
 
-err_console = Console(stderr=True, highlight=False)
+_CONSOLE_ARGS: dict[str, Any] = {"stderr": True, "highlight": False}
+err_console = Console(**_CONSOLE_ARGS)
 
 _state = {"quiet": False, "debug": False}
+
+
+def renew_console() -> None:
+    """Set :data:`err_console` up again, in place (modules hold it by name), for this process's
+    stderr: a forked pipeline stage writes to a pipe where its parent may have had a terminal."""
+    err_console.__init__(**_CONSOLE_ARGS)
 
 
 def set_flags(*, quiet: bool | None = None, debug: bool | None = None) -> None:

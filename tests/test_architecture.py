@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMAND_LAYER = ("artuga.app", "artuga.commands", "artuga.pipeline", "artuga.report", "artuga.options",
-                 "artuga.__main__")
+COMMAND_LAYER = ("artuga.app", "artuga.commands", "artuga.pipeline", "artuga.stage_process", "artuga.report",
+                 "artuga.options", "artuga.__main__")
 MAX_LINES = 400
 
 

@@ -1,0 +1,119 @@
+"""One pipeline stage in a process of its own, forked from a parent that has the heavy imports done.
+
+A stage is an ordinary artuga command line. Started as ``python -m artuga ...`` each one paid for
+its own interpreter and imports (torch alone takes 2-4 s on a small machine; a miniature
+pipeline runs ten stages that need it). Instead the pipeline imports :data:`PRELOAD` once, before
+its first stage, and each stage runs in a child forked from it (``multiprocessing``'s fork
+context: the child's ``SystemExit`` becomes its exit code, and it skips the parent's ``atexit``
+handlers). The child is what the fresh interpreter was:
+
+- its stdout and stderr are one pipe that the pipeline relays, line by line, to its own stderr
+  (so ``pipeline --json`` keeps stdout clean), and new ``sys.stdout``/``sys.stderr`` objects
+  write to it (the parent's may be in-memory ones, under a test runner);
+- the rich console is set up again, so colours and progress bars follow the pipe (not a
+  terminal), as they did in a subprocess;
+- it dies with the pipeline (``ARTUGA_DIE_WITH_PARENT``, kill -9 included), is sent SIGTERM when the
+  pipeline is interrupted, and holds the folder's lock with it (the descriptor is inherited);
+- only the forking thread exists in it, so worker pools that fork (fuse, augment) never inherit
+  another stage's threads; the parent runs no torch, OpenMP or OpenCV work before forking.
+
+Where ``fork`` does not exist the stage runs as ``python -m artuga`` in a fresh interpreter.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import io
+import locale
+import os
+import sys
+
+#: Imported by the pipeline before its first stage, so that no stage imports them again.
+PRELOAD = ("numpy", "cv2", "pandas", "torch")
+
+
+def preload() -> None:
+    """Import :data:`PRELOAD` (those that are installed) into this process."""
+    if not hasattr(os, "fork"):
+        return
+    for name in PRELOAD:
+        with contextlib.suppress(ImportError):
+            importlib.import_module(name)
+
+
+def run_stage(argv: list[str], lock: int) -> int:
+    """Run one artuga command line in a child process and return its exit code (negative: the
+    signal that ended it). ``lock`` is a descriptor the child must hold with us."""
+    if not hasattr(os, "fork"):
+        return _run_in_interpreter(argv, lock)
+    import multiprocessing
+
+    from artuga.core.workers import PARENT_ENV
+
+    read, write = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    child = multiprocessing.get_context("fork").Process(
+        target=_stage_main, args=(argv, write, PARENT_ENV, os.getpid()), name="artuga-stage")
+    try:
+        child.start()
+    finally:
+        os.close(write)
+    try:
+        with open(read, encoding=locale.getpreferredencoding(False), errors="replace", newline=None) as lines:
+            for line in lines:
+                sys.stderr.write(line)
+        child.join()
+        return int(child.exitcode if child.exitcode is not None else 1)
+    except BaseException:  # SIGTERM (Terminated), Ctrl-C: the stage goes too, cleaning up after itself
+        child.terminate()
+        child.join(30)
+        if child.exitcode is None:
+            child.kill()
+            child.join()
+        raise
+
+
+def _stage_main(argv: list[str], write: int, parent_env: str, parent_pid: int) -> None:
+    """The forked child: point stdout and stderr at the pipe, then run the command line."""
+    os.dup2(write, 1)
+    os.dup2(write, 2)
+    os.close(write)
+    encoding = locale.getpreferredencoding(False)
+    sys.stdout = io.TextIOWrapper(io.FileIO(1, "w", closefd=False), encoding=encoding)
+    sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), encoding=encoding,
+                                  errors="backslashreplace", line_buffering=True)
+    os.environ[parent_env] = str(parent_pid)
+    from artuga.app import run
+    from artuga.core.console import renew_console
+
+    renew_console()
+    code = run(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code)
+
+
+def _run_in_interpreter(argv: list[str], lock: int) -> int:
+    """The stage as ``python -m artuga ...`` (where ``fork`` does not exist)."""
+    import subprocess
+
+    from artuga.core.workers import PARENT_ENV
+
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}
+    proc = subprocess.Popen([sys.executable, "-m", "artuga", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, bufsize=1, env=env, pass_fds=(lock,))
+    assert proc.stdout is not None
+    try:
+        for line in proc.stdout:
+            sys.stderr.write(line)
+        return proc.wait()
+    except BaseException:
+        proc.terminate()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise

@@ -1,0 +1,89 @@
+"""The pipeline's stage runner: a forked child that behaves as a fresh ``python -m artuga`` did."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+from artuga import stage_process
+from artuga.core.console import err_console, renew_console
+
+
+@pytest.fixture
+def lock_fd(tmp_path):
+    fd = os.open(tmp_path / "lock", os.O_CREAT | os.O_RDWR)
+    yield fd
+    os.close(fd)
+
+
+@pytest.fixture(params=["fork", "interpreter"])
+def runner(request, monkeypatch):
+    """Both ways a stage runs: forked (Linux, macOS) and in a fresh interpreter (no fork)."""
+    if request.param == "interpreter":
+        monkeypatch.delattr(os, "fork")
+    return stage_process.run_stage
+
+
+def test_exit_code_and_output_are_relayed_to_stderr(runner, lock_fd, capsys, tmp_path):
+    capture = tmp_path / "capture"
+    code = runner(["synth", "--out", str(capture), "--frames", "1", "--seed", "3", "--json", "--workers", "1"],
+                  lock_fd)
+    out, err = capsys.readouterr()
+    assert code == 0
+    assert out == ""  # the stage's stdout (its --json line) is relayed to our stderr with the rest
+    line = next(ln for ln in err.splitlines() if ln.startswith("{"))
+    assert json.loads(line)["frames"] == 1
+    assert (capture / "calibration.yaml").is_file()
+
+
+def test_bad_usage_is_exit_2_with_its_one_line(runner, lock_fd, capsys):
+    code = runner(["synth", "--frames", "many"], lock_fd)
+    _, err = capsys.readouterr()
+    assert code == 2
+    assert "--frames" in err and "Traceback" not in err
+
+
+def test_forked_stage_has_the_lock_and_its_parent_pid(lock_fd, capsys, monkeypatch):
+    """The child inherits the lock's descriptor (the flock is shared with it), is told our pid for
+    ARTUGA_DIE_WITH_PARENT, and its exit code comes back (a signal as its negative number)."""
+    import signal
+
+    from artuga import app
+    from artuga.core.processes import PARENT_ENV
+
+    def probe(argv: list[str]) -> int:  # runs in the forked child
+        os.fstat(lock_fd)
+        print(f"parent {os.environ[PARENT_ENV]} argv {argv}")
+        if argv == ["die"]:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return 7
+
+    monkeypatch.setattr(app, "run", probe)
+    assert stage_process.run_stage(["x"], lock_fd) == 7
+    assert f"parent {os.getpid()} argv ['x']" in capsys.readouterr().err
+    assert PARENT_ENV not in os.environ  # set in the child only
+    assert stage_process.run_stage(["die"], lock_fd) == -signal.SIGKILL
+
+
+def test_preload_imports_the_heavy_modules():
+    import sys
+
+    stage_process.preload()
+    assert {"numpy", "torch"} <= set(sys.modules)
+
+
+def test_renew_console_follows_the_current_stderr(monkeypatch):
+    import io
+    import sys
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    monkeypatch.setattr(sys, "stderr", Tty())
+    renew_console()
+    assert err_console.is_terminal
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    renew_console()
+    assert not err_console.is_terminal and err_console.color_system is None
