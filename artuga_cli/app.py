@@ -26,6 +26,7 @@ except ImportError:  # pragma: no cover - older typer uses click itself
     from click import exceptions as _typer_click
 from artuga.core.console import err_console, is_debug, set_flags
 from artuga.core.errors import ArtugaError
+from artuga.core.processes import mark_command_line_process
 from artuga.core.workers import Terminated, die_with_parent_from_env, raise_on_sigterm
 from artuga.lazy_commands import Entry, LazyGroup
 
@@ -147,6 +148,8 @@ def _one_line(text: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``artuga`` console script; always ends with ``sys.exit``."""
+    if argv is None:  # a process of its own: the pipeline may fork its stages (artuga.stage_process)
+        mark_command_line_process()
     code = run(list(sys.argv[1:] if argv is None else argv))
     if argv is None:  # the command has finished: a SIGTERM from now on does not change how it ends
         import signal

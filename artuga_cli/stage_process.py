@@ -33,9 +33,15 @@ import sys
 PRELOAD = ("numpy", "cv2", "pandas", "torch")
 
 
+def _forks() -> bool:
+    from artuga.core.processes import is_command_line_process
+
+    return is_command_line_process() and hasattr(os, "fork")
+
+
 def preload() -> None:
-    """Import :data:`PRELOAD` (those that are installed) into this process."""
-    if not hasattr(os, "fork"):
+    """Import :data:`PRELOAD` (those that are installed) into this process, where stages are forked."""
+    if not _forks():
         return
     for name in PRELOAD:
         with contextlib.suppress(ImportError):
@@ -45,7 +51,7 @@ def preload() -> None:
 def run_stage(argv: list[str], lock: int) -> int:
     """Run one artuga command line in a child process and return its exit code (negative: the
     signal that ended it). ``lock`` is a descriptor the child must hold with us."""
-    if not hasattr(os, "fork"):
+    if not _forks():
         return _run_in_interpreter(argv, lock)
     import multiprocessing
 
@@ -96,7 +102,7 @@ def _stage_main(argv: list[str], write: int, parent_env: str, parent_pid: int) -
 
 
 def _run_in_interpreter(argv: list[str], lock: int) -> int:
-    """The stage as ``python -m artuga ...`` (where ``fork`` does not exist)."""
+    """The stage as ``python -m artuga ...`` (where it is not forked)."""
     import subprocess
 
     from artuga.core.workers import PARENT_ENV

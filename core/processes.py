@@ -19,6 +19,20 @@ class Terminated(BaseException):
     """SIGTERM arrived (a BaseException, like KeyboardInterrupt, so ordinary handlers let it pass)."""
 
 
+_OWN_PROCESS = {"command_line": False}
+
+
+def mark_command_line_process() -> None:
+    """This process is an artuga command line of its own (the console entry point, which calls this),
+    not a caller of ``artuga.app.run`` inside another program: it runs no OpenMP work before a
+    pipeline forks its stages (artuga.stage_process)."""
+    _OWN_PROCESS["command_line"] = True
+
+
+def is_command_line_process() -> bool:
+    return _OWN_PROCESS["command_line"]
+
+
 def available_cores() -> int:
     """CPUs this process may use (at least 1)."""
     try:

@@ -7,6 +7,7 @@ import os
 
 import pytest
 from artuga import stage_process
+from artuga.core import processes
 from artuga.core.console import err_console, renew_console
 
 
@@ -17,9 +18,17 @@ def lock_fd(tmp_path):
     os.close(fd)
 
 
-@pytest.fixture(params=["fork", "interpreter"])
+@pytest.fixture
+def forks(monkeypatch):
+    """As in the console script's process; the stages these tests fork use no torch."""
+    monkeypatch.setitem(processes._OWN_PROCESS, "command_line", True)
+
+
+@pytest.fixture(params=["fork", "interpreter", "in-process caller"])
 def runner(request, monkeypatch):
-    """Both ways a stage runs: forked (Linux, macOS) and in a fresh interpreter (no fork)."""
+    """Every way a stage runs: forked from the console script's process, in a fresh interpreter where
+    fork does not exist, and in a fresh interpreter under an in-process caller (this test runner)."""
+    monkeypatch.setitem(processes._OWN_PROCESS, "command_line", request.param != "in-process caller")
     if request.param == "interpreter":
         monkeypatch.delattr(os, "fork")
     return stage_process.run_stage
@@ -44,7 +53,7 @@ def test_bad_usage_is_exit_2_with_its_one_line(runner, lock_fd, capsys):
     assert "--frames" in err and "Traceback" not in err
 
 
-def test_forked_stage_has_the_lock_and_its_parent_pid(lock_fd, capsys, monkeypatch):
+def test_forked_stage_has_the_lock_and_its_parent_pid(forks, lock_fd, capsys, monkeypatch):
     """The child inherits the lock's descriptor (the flock is shared with it), is told our pid for
     ARTUGA_DIE_WITH_PARENT, and its exit code comes back (a signal as its negative number)."""
     import signal
@@ -66,9 +75,28 @@ def test_forked_stage_has_the_lock_and_its_parent_pid(lock_fd, capsys, monkeypat
     assert stage_process.run_stage(["die"], lock_fd) == -signal.SIGKILL
 
 
-def test_preload_imports_the_heavy_modules():
+def test_an_in_process_caller_gets_a_fresh_interpreter(lock_fd, capsys, monkeypatch):
+    """run_stage called in a process that is not artuga's own command line (it may have run OpenMP
+    work, after which a forked child can hang in libgomp) starts ``python -m artuga``: the patched
+    ``run`` below is not what runs."""
+    from artuga import app
+
+    monkeypatch.setitem(processes._OWN_PROCESS, "command_line", False)
+    monkeypatch.setattr(app, "run", lambda argv: 7)
+    assert stage_process.run_stage(["no-such-command"], lock_fd) == 2
+    assert "no-such-command" in capsys.readouterr().err
+
+
+def test_the_console_entry_point_allows_forking(monkeypatch):
     import sys
 
+    from artuga import app
+
+    monkeypatch.setitem(processes._OWN_PROCESS, "command_line", False)
+    monkeypatch.setattr(sys, "argv", ["artuga", "--version"])
+    with pytest.raises(SystemExit):
+        app.main()
+    assert processes.is_command_line_process()
     stage_process.preload()
     assert {"numpy", "torch"} <= set(sys.modules)
 
