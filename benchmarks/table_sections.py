@@ -341,6 +341,10 @@ SECTIONS = (
     Section("closed_loop", "Lander: the closed loop under sensor failure and weather", "bench_closed_loop.py",
             "`land sim --detector --condition`: each Table II and III row and Night, with and without the state "
             "filter", closed_loop_head, closed_loop_body),
+    Section("closed_loop_hard_rows", "Lander: the two hardest closed-loop rows at 100 flights",
+            "bench_closed_loop.py --conditions 'Thermal,Fog [90%,100%]' --flights 100",
+            "the two lowest rows of the closed-loop table, flown again with more flights", closed_loop_head,
+            closed_loop_body),
     Section("replay_filter", "Lander: the state filter in the replay", "bench_replay_filter.py",
             "`land --replay` of simulated flights' detections with missed frames, with and without the state filter",
             replay_filter_head, replay_filter_body),
