@@ -275,7 +275,6 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
     markers = out / MARKERS
     table = stage_table()
     status: dict[str, Any] = {"config": asdict(cfg), "stages": []}
-    preloaded = False
     for stage in table:
         entry: dict[str, Any] = {"stage": stage.name, "command": stage.command}
         marker, started = markers / f"{stage.name}.json", markers / f"{stage.name}.started.json"
@@ -307,9 +306,7 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
                 argv = argv + extra
             write_text_atomic(started, json.dumps({"settings": settings}))
             log(f"[pipeline] {stage.name}{' (resumed)' if extra is not None else ''}: artuga {' '.join(argv)}")
-            if not preloaded:  # once, before the first stage that runs (artuga_cli.stage_process)
-                preload()
-                preloaded = True
+            preload()  # the heavy imports, before the first stage that runs (artuga_cli.stage_process)
             t0 = time.perf_counter()
             code = run_stage(argv + (["--quiet"] if quiet else []), lock)
             entry.update({"argv": argv, "seconds": round(time.perf_counter() - t0, 2), "exit_code": code})

@@ -15,9 +15,15 @@ handlers). The child is what the fresh interpreter was:
 - it dies with the pipeline (``ARTUGA_DIE_WITH_PARENT``, kill -9 included), is sent SIGTERM when the
   pipeline is interrupted, and holds the folder's lock with it (the descriptor is inherited);
 - only the forking thread exists in it, so worker pools that fork (fuse, augment) never inherit
-  another stage's threads; the parent runs no torch, OpenMP or OpenCV work before forking.
+  another stage's threads.
 
-Where ``fork`` does not exist the stage runs as ``python -m artuga`` in a fresh interpreter.
+Forking is safe only where the parent has run no OpenMP work: a child forked after a parallel
+region can wait forever in libgomp's barrier. So stages are forked only when the pipeline is the
+process's own command line (the ``artuga`` console script or ``python -m artuga``, whose entry
+point calls ``artuga.core.processes.mark_command_line_process``); that process runs no torch or
+OpenCV work before its stages. A process that runs the pipeline in-process (a test runner, a
+program calling ``artuga.app.run``) may have trained a model already: there, and where ``fork``
+does not exist, each stage runs as ``python -m artuga ...`` in a fresh interpreter.
 """
 
 from __future__ import annotations
@@ -29,18 +35,19 @@ import locale
 import os
 import sys
 
+from artuga.core.processes import PARENT_ENV, is_command_line_process
+
 #: Imported by the pipeline before its first stage, so that no stage imports them again.
 PRELOAD = ("numpy", "cv2", "pandas", "torch")
 
 
 def _forks() -> bool:
-    from artuga.core.processes import is_command_line_process
-
     return is_command_line_process() and hasattr(os, "fork")
 
 
 def preload() -> None:
-    """Import :data:`PRELOAD` (those that are installed) into this process, where stages are forked."""
+    """Import :data:`PRELOAD` (those that are installed) into this process, where stages are forked
+    (once: a module already imported costs a dictionary lookup)."""
     if not _forks():
         return
     for name in PRELOAD:
@@ -55,13 +62,11 @@ def run_stage(argv: list[str], lock: int) -> int:
         return _run_in_interpreter(argv, lock)
     import multiprocessing
 
-    from artuga.core.workers import PARENT_ENV
-
     read, write = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
     child = multiprocessing.get_context("fork").Process(
-        target=_stage_main, args=(argv, write, PARENT_ENV, os.getpid()), name="artuga-stage")
+        target=_stage_main, args=(argv, write, os.getpid()), name="artuga-stage")
     try:
         child.start()
     finally:
@@ -81,7 +86,7 @@ def run_stage(argv: list[str], lock: int) -> int:
         raise
 
 
-def _stage_main(argv: list[str], write: int, parent_env: str, parent_pid: int) -> None:
+def _stage_main(argv: list[str], write: int, parent_pid: int) -> None:
     """The forked child: point stdout and stderr at the pipe, then run the command line."""
     os.dup2(write, 1)
     os.dup2(write, 2)
@@ -90,7 +95,7 @@ def _stage_main(argv: list[str], write: int, parent_env: str, parent_pid: int) -
     sys.stdout = io.TextIOWrapper(io.FileIO(1, "w", closefd=False), encoding=encoding)
     sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), encoding=encoding,
                                   errors="backslashreplace", line_buffering=True)
-    os.environ[parent_env] = str(parent_pid)
+    os.environ[PARENT_ENV] = str(parent_pid)
     from artuga.app import run
     from artuga.core.console import renew_console
 
@@ -104,8 +109,6 @@ def _stage_main(argv: list[str], write: int, parent_env: str, parent_pid: int) -
 def _run_in_interpreter(argv: list[str], lock: int) -> int:
     """The stage as ``python -m artuga ...`` (where it is not forked)."""
     import subprocess
-
-    from artuga.core.workers import PARENT_ENV
 
     env = {**os.environ, PARENT_ENV: str(os.getpid())}
     proc = subprocess.Popen([sys.executable, "-m", "artuga", *argv], stdout=subprocess.PIPE,

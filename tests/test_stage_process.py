@@ -109,9 +109,11 @@ def test_renew_console_follows_the_current_stderr(monkeypatch):
         def isatty(self) -> bool:
             return True
 
-    monkeypatch.setattr(sys, "stderr", Tty())
-    renew_console()
-    assert err_console.is_terminal
-    monkeypatch.setattr(sys, "stderr", io.StringIO())
-    renew_console()
-    assert not err_console.is_terminal and err_console.color_system is None
+    with monkeypatch.context() as patch:
+        patch.setattr(sys, "stderr", Tty())
+        renew_console()
+        assert err_console.is_terminal
+        patch.setattr(sys, "stderr", io.StringIO())
+        renew_console()
+        assert not err_console.is_terminal and err_console.color_system is None
+    renew_console()  # set up again for the real stderr, for the tests after this one
