@@ -51,6 +51,7 @@ from artuga.model.device import Distributed, autocast, pick_device, rng_state, s
 from artuga.model.distributed import StepShare, prepare_model, rank_loader
 from artuga.model.inference import Detections, forward
 from artuga.model.losses import BOX_LOSSES, detection_loss, detection_loss_share
+from artuga.model.optim import AdamW
 from artuga.model.options import DEFAULT_DATA, DEFAULT_EPOCHS, LR_SCHEDULES, TrainOptions, default_lr_schedule
 from artuga.model.results import RESULTS_COLUMNS, plot_results, validation_metrics, write_results
 from artuga.model.runs import train_run_dir
@@ -164,7 +165,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     share = StepShare()  # this rank's part of each global batch (several ranks only)
     if ddp.enabled:
         prepare_model(model, share)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
+    optimizer = AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
                                   weight_decay=0.01)
     use_amp = opts.amp and device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 from artuga.model.lander_options import DQNOptions, EnvOptions
+from artuga.model.optim import Adam
 from torch import nn
 
 HIDDEN = (256, 256, 128)  # paper §II-B: 3 -> 256 -> 256 -> 128 -> 5
@@ -160,7 +161,7 @@ def train(env_options: EnvOptions, opts: DQNOptions,
     env.action_space.seed(opts.seed)
     q, target = QNetwork(), QNetwork()
     target.load_state_dict(q.state_dict())
-    optimizer = torch.optim.Adam(q.parameters(), lr=opts.lr)
+    optimizer = Adam(q.parameters(), lr=opts.lr)
     loss_fn = nn.SmoothL1Loss() if opts.loss == "huber" else nn.MSELoss()
     buffer = ReplayBuffer(opts.buffer)
     eval_starts = sample_starts(env_options, opts.eval_episodes, opts.eval_seed)
