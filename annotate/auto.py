@@ -98,15 +98,15 @@ def _work(job: tuple[int, str]) -> dict[str, Any]:
 
 def _rows(jobs: list[tuple[int, str]], root: Path, calib: Calibration, options: AutoOptions,
           listed: bool, views: Path) -> Iterator[dict[str, Any]]:
-    """Annotate the frames in ``options.workers`` spawned processes with one BLAS/OpenMP thread each (no
+    """Annotate the frames in ``options.workers`` fresh processes with one BLAS/OpenMP thread each (no
     oversubscription, and a multi-threaded BLAS would sum in another order: a LiDAR return on a threshold
     could fall either side). The LiDAR detector's plane RANSAC is seeded with the frame's key, so the
     files are the same bytes with any number of workers and in every run."""
-    from artuga.core.workers import worker_pool
+    from artuga.core.workers import FRESH, worker_pool
 
     init = (str(root), calib, options.min_confidence, listed, str(views))
     # the workers die with this process (kill -9 included) and are killed when this fails
-    with worker_pool(options.workers, _init_worker, init, "spawn", single_threaded=True) as pool:
+    with worker_pool(options.workers, _init_worker, init, FRESH, single_threaded=True) as pool:
         yield from pool.map(_work, jobs, chunksize=2)
 
 

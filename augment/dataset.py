@@ -26,7 +26,7 @@ from artuga.augment.compose import AugmentConfig, Pipeline, build_pipeline
 from artuga.augment.fog import LIDAR_ENCODINGS
 from artuga.core.errors import DataError, UsageError
 from artuga.core.io import atomic_dir
-from artuga.core.workers import available_cores, runs_in_process, worker_pool
+from artuga.core.workers import FRESH, available_cores, runs_in_process, worker_pool
 from artuga.datasets.fused import DatasetInfo, read_dataset_info, read_image, write_dataset_info
 from artuga.datasets.labels import BOX_COLUMNS, LABELS, read_labels, resolve_image, write_labels
 
@@ -196,8 +196,8 @@ def _run(tasks: list[_Task], root: str, pipeline: Pipeline, seed: int, workers: 
     size = max(1, min(32, len(tasks) // (workers * 4) or 1))
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     results: list[list[tuple[str, list[float], str]]] = []
-    # spawned (a forked worker can inherit a lock another thread held) with one BLAS thread each
-    with worker_pool(min(workers, available_cores(), len(chunks)), start_method="spawn", single_threaded=True) as pool:
+    # fresh workers (one forked from here can inherit a lock another thread held), one BLAS thread each
+    with worker_pool(min(workers, available_cores(), len(chunks)), start_method=FRESH, single_threaded=True) as pool:
         jobs = pool.map(_process_chunk, [(c, root, pipeline, seed) for c in chunks])
         for chunk_result in bar(jobs, len(chunks)):
             results.extend(chunk_result)

@@ -46,8 +46,43 @@ if TYPE_CHECKING:  # the pool machinery loads only when a pool is made (`artuga 
 
 EXECUTORS = ("local", "ray")  # --executor
 
-def _worker_start(parent_pid: int, initializer: Callable[..., Any] | None, initargs: tuple[Any, ...]) -> None:
-    die_with_parent(parent_pid)
+#: ``worker_pool(start_method=FRESH)``: workers that inherit nothing of this process (its threads, the
+#: locks they hold, its BLAS state): forked from a fresh server process (multiprocessing's
+#: forkserver) where the platform has one, else spawned. See :func:`worker_pool`.
+FRESH = "fresh"
+
+
+def _fresh_method() -> str:
+    import multiprocessing
+
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def _let_the_server_exit_with_its_owner() -> None:
+    """Close this worker's copy of the pipe end that keeps the forkserver running. The server hands
+    each child a copy (for grandchildren of its own, which our workers never start); held by the
+    workers, it would keep the server, and so the workers (whose death signal follows the server),
+    alive after the owner died."""
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if fd is not None:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        server._forkserver_alive_fd = None  # type: ignore[union-attr]
+
+
+def _worker_start(owner_pid: int, initializer: Callable[..., Any] | None, initargs: tuple[Any, ...]) -> None:
+    if os.getppid() == owner_pid:
+        die_with_parent(owner_pid)
+    else:  # forked by the forkserver, which exits when the owner does (its end of a pipe closes)
+        _let_the_server_exit_with_its_owner()
+        die_with_parent(os.getppid())
+        try:
+            os.kill(owner_pid, 0)
+        except ProcessLookupError:  # the owner died before this worker started
+            os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the whole group: the parent handles it
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a forked worker would inherit raise_on_sigterm's handler
     if initializer is not None:
@@ -71,11 +106,19 @@ def worker_pool(workers: int, initializer: Callable[..., Any] | None = None, ini
                 start_method: str | None = None, single_threaded: bool = False) -> Iterator[ProcessPoolExecutor]:
     """A process pool whose workers die with this process; killed (not drained) on an exception.
 
-    ``start_method``: 'spawn', 'fork' or None (the platform default). Submit work from the
-    thread that entered the ``with`` (the death signal follows the thread that started a worker).
-    ``single_threaded``: workers run one BLAS/OpenMP thread each (:data:`THREAD_VARS` are set to
-    1 while the pool lives, since workers start on demand): the workers already use every core,
-    and nested thread pools would oversubscribe them. Inside a :func:`use_executor` block for Ray
+    ``start_method``: :data:`FRESH`, 'spawn', 'fork' or None (the platform default). Submit work
+    from the thread that entered the ``with`` (the death signal follows the thread that started a
+    worker). ``single_threaded``: workers run one BLAS/OpenMP thread each (:data:`THREAD_VARS` are
+    set to 1 while the pool lives, since workers start on demand): the workers already use every
+    core, and nested thread pools would oversubscribe them.
+
+    :data:`FRESH` pools must be single-threaded. Their workers are forked from one server process
+    per process (started by the first such pool, with :data:`THREAD_VARS` at 1, importing numpy,
+    OpenCV and the initializer's module once): a spawned worker imported them itself, about a
+    second of CPU each on a small machine, and a process that opens many pools (a test session,
+    the lander's benchmark) paid it for every worker of every pool. Like a spawned worker, a
+    forked one shares no thread or lock with this process. It dies with the server, which exits
+    when this process does. Inside a :func:`use_executor` block for Ray
     it is an ``artuga.core.ray_pool.RayPool`` instead (the same ``map``, ordered, over Ray tasks).
     """
     if _EXECUTOR["session"] is not None:
@@ -88,7 +131,13 @@ def worker_pool(workers: int, initializer: Callable[..., Any] | None = None, ini
     if single_threaded:
         os.environ.update({k: "1" for k in THREAD_VARS})
     try:
+        if start_method == FRESH:
+            if not single_threaded:
+                raise ValueError("worker_pool: FRESH workers are single-threaded (the server's settings are shared)")
+            start_method = _fresh_method()
         ctx = multiprocessing.get_context(start_method)
+        if start_method == "forkserver":  # read when the server starts (the first FRESH pool's first worker)
+            ctx.set_forkserver_preload(["numpy", "cv2", *([initializer.__module__] if initializer else [])])
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_start,
                                    initargs=(os.getpid(), initializer, initargs))
         try:

@@ -154,7 +154,7 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
     """
     import contextlib
 
-    from artuga.core.workers import runs_in_process, worker_pool
+    from artuga.core.workers import FRESH, runs_in_process, worker_pool
 
     results: list[FrameResult] = []
     finished = {frame: plane for frame, _, plane in jobs if plane is not None}
@@ -165,10 +165,10 @@ def _fuse_frames(calib: Calibration, root: Path, out: Path, config: FuseConfig, 
             _init_worker(calib, str(root), str(out), config)
             stream: Any = map(_work, jobs)
         else:
-            # spawned, not forked: a fork copies the locks other threads of this process hold (torch,
-            # BLAS, a pytest session's), and a worker forked while one is held waits forever
+            # fresh workers, not forked from here: a fork copies the locks other threads of this process
+            # hold (torch, BLAS, a pytest session's), and a worker forked while one is held waits forever
             pool = stack.enter_context(worker_pool(workers, _init_worker, (calib, str(root), str(out), config),
-                                                   "spawn", single_threaded=True))
+                                                   FRESH, single_threaded=True))
             stream = pool.map(_work, jobs, chunksize=4)
         for result in (progress(stream, len(jobs)) if progress else stream):
             results.append(result)

@@ -99,12 +99,12 @@ def _ingest_one(job: tuple[str, str, str, IngestOptions]) -> dict[str, Any]:
 
 def _run(jobs: list[tuple[str, str, str, IngestOptions]], workers: int,
          bar: Callable[[Iterable[Any], int], Iterable[Any]]) -> list[dict[str, Any]]:
-    from artuga.core.workers import runs_in_process, worker_pool
+    from artuga.core.workers import FRESH, runs_in_process, worker_pool
 
     if not jobs or runs_in_process(min(workers, len(jobs))):
         return [_ingest_one(j) for j in bar(jobs, len(jobs))]
 
-    with worker_pool(min(workers, len(jobs)), start_method="spawn", single_threaded=True) as pool:
+    with worker_pool(min(workers, len(jobs)), start_method=FRESH, single_threaded=True) as pool:
         return list(bar(pool.map(_ingest_one, jobs), len(jobs)))
 
 

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from artuga.core.errors import UsageError
 from artuga.core.io import atomic_dir, write_text_atomic
-from artuga.core.workers import runs_in_process, worker_pool
+from artuga.core.workers import FRESH, runs_in_process, worker_pool
 from artuga.datasets.capture import FRAMES_COLUMNS, GT_COLUMNS, CaptureLayout, frame_name, write_table
 from artuga.datasets.pcd import pcd_bytes
 from artuga.datasets.synth.calibration import TRUTH_FILE, nominal_calibration, sample_calibration_scene
@@ -139,7 +139,7 @@ def _run(tasks: list[tuple[int, str]], workers: int, config: SynthConfig, root: 
             yield _work(t)
         return
     # one BLAS/OpenMP thread per worker: the workers already use every core
-    with worker_pool(workers, _init_worker, (config.seed, config.visual_size, str(root)), "spawn",
+    with worker_pool(workers, _init_worker, (config.seed, config.visual_size, str(root)), FRESH,
                      single_threaded=True) as pool:
         yield from pool.map(_work, tasks, chunksize=4)
 
