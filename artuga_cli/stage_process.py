@@ -37,8 +37,9 @@ import sys
 
 from artuga.core.processes import PARENT_ENV, is_command_line_process
 
-#: Imported by the pipeline before its first stage, so that no stage imports them again.
-PRELOAD = ("numpy", "cv2", "pandas", "torch")
+#: Imported by the pipeline before its first stage, so that no stage imports them again
+#: (matplotlib's Figure: the figures of train, eval and the lander, and the pipeline's own report).
+PRELOAD = ("numpy", "cv2", "pandas", "torch", "matplotlib.figure")
 
 
 def _forks() -> bool:
