@@ -30,6 +30,14 @@ fi
 
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
 
+# Bytecode. With PYTHONDONTWRITEBYTECODE set, Python never caches what it compiles, so every start
+# would compile torch's sources again: then everything installed is compiled now (about a minute of
+# CPU on 2 cores, most of it for modules artuga never imports). Otherwise Python caches each module
+# the first time it is imported, and the import check at the end does that for the modules every
+# command imports (a quarter of the time).
+if [ -n "${PYTHONDONTWRITEBYTECODE:-}" ]; then uv_compile=--compile-bytecode pip_compile=--compile
+else uv_compile="" pip_compile=--no-compile; fi
+
 # uv installs what pip would (same requirements, same indexes, pip's configuration passed on), in a
 # fraction of pip's time; pip is the fallback when uv cannot be had or fails. ARTUGA_PIP=1 forces pip.
 uv_install() {
@@ -41,16 +49,14 @@ uv_install() {
   mapfile -t args <<< "$listed"
   local cert
   cert="$("$VENV/bin/python" -m pip config get global.cert 2>/dev/null || true)"
-  # --compile-bytecode: pip compiles what it installs; without it, an interpreter started with
-  # PYTHONDONTWRITEBYTECODE set would compile torch's sources at every start
-  SSL_CERT_FILE="${cert:-${SSL_CERT_FILE:-}}" "$VENV/bin/uv" pip install -q --compile-bytecode \
+  SSL_CERT_FILE="${cert:-${SSL_CERT_FILE:-}}" "$VENV/bin/uv" pip install -q ${uv_compile} \
     --python "$VENV/bin/python" "${args[@]}" "$@"
 }
 pip_install() {
   "$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v 'is ignored' || true
   # CPU build of torch first: a bare 'torch' requirement would pull a multi-GB CUDA build.
-  "$VENV/bin/python" -m pip install -q torch==2.13.0 2>&1 | grep -v 'is ignored' || true
-  "$VENV/bin/python" -m pip install -q -e ".${extra}" --config-settings editable_mode=strict 2>&1 \
+  "$VENV/bin/python" -m pip install -q $pip_compile torch==2.13.0 2>&1 | grep -v 'is ignored' || true
+  "$VENV/bin/python" -m pip install -q $pip_compile -e ".${extra}" --config-settings editable_mode=strict 2>&1 \
     | grep -v -e 'is ignored' -e '^ *$' -e '\*\*\*\*' -e '!!' -e 'editable' -e 'Please be careful' -e 'to import/use' \
       -e 'with strategy' -e 'Distutils' -e 'SetuptoolsDeprecationWarning' || true
 }
@@ -58,6 +64,7 @@ if ! uv_install torch==2.13.0 -e ".${extra}" --config-setting editable_mode=stri
   [ -n "${ARTUGA_PIP:-}" ] || echo "setup: uv could not install; installing with pip (slower)" >&2
   pip_install
 fi
-# fail here, not in the first command, when something the commands import is missing
-"$VENV/bin/python" -c "import artuga, torch, open3d, cv2, onnx, onnxruntime; import artuga.app
+# fail here, not in the first command, when something the commands import is missing (and cache
+# the bytecode of what they import)
+"$VENV/bin/python" -c "import artuga, torch, open3d, cv2, onnx, onnxruntime, pandas, matplotlib.figure; import artuga.app
 print('artuga', artuga.__version__, 'ready in $VENV', file=__import__('sys').stderr)"
