@@ -4,7 +4,7 @@ One Ray cluster for the module (2 CPUs on 127.0.0.1, `ray start --head --block` 
 folder, stopped at the end): synth, fuse, augment and annotate auto run in-process with
 `--ray-address` and write what the local pool writes, byte for byte. The kill -9 test starts the
 command as a real process without an address, so it starts its own local cluster; killing it leaves
-no Ray worker of it running, and the rerun resumes and finishes. Without Ray installed
+no Ray worker of it running, and the rerun (on the module's cluster) resumes and finishes. Without Ray installed
 `--executor ray` is one line naming the extra (checked with `ray` hidden from the import system).
 """
 
@@ -211,7 +211,7 @@ def _start_with_own_cluster(args: list, tmp_path: Path, tag: str) -> subprocess.
 
 @pytest.mark.slow
 @needs_ray
-def test_kill_9_of_the_driver_leaves_no_ray_worker_and_the_rerun_finishes(local_runs, tmp_path):
+def test_kill_9_of_the_driver_leaves_no_ray_worker_and_the_rerun_finishes(cli, cluster, local_runs, tmp_path):
     shutil.copytree(local_runs / "capture", tmp_path / "capture")
     args, tag = _fuse_on_ray(tmp_path), new_tag()
     proc = _start_with_own_cluster(args, tmp_path, tag)
@@ -233,10 +233,7 @@ def test_kill_9_of_the_driver_leaves_no_ray_worker_and_the_rerun_finishes(local_
     assert not _ray_workers(tag, running=True), "Ray workers running our frames outlived the driver"
     left = wait_gone(tag, 180)  # the cluster's own processes go too (its agents after their parent)
     assert not left, f"Ray processes left after the driver died: {left}"
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    rerun = subprocess.run([sys.executable, "-m", "artuga", "--quiet", *map(str, args)], cwd=tmp_path,
-                           capture_output=True, text=True, timeout=600, env=env)
-    assert rerun.returncode == 0, rerun.stderr
+    _ok(cli, *args, "--ray-address", cluster)  # the rerun resumes (on the module's cluster: one start less)
     assert count("dataset/images/*.png", tmp_path)() == 4
     mine, ref = fused_digest(tmp_path / "dataset"), fused_digest(local_runs / "dataset")
     for name in ("labels.csv", "dataset.yaml"):  # the reference was split since
