@@ -95,7 +95,7 @@ def write_preview(path: str | Path, image: np.ndarray, boxes: np.ndarray, config
     path = Path(path)
     grid = render_preview(image, boxes, config, channels, seed)
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), grid, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+        if not cv2.imwrite(str(tmp), grid, [cv2.IMWRITE_PNG_COMPRESSION, 6]):
             from artuga.core.errors import OutputError
 
             raise OutputError("cannot write PNG", path)
