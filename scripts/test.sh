@@ -25,6 +25,10 @@ phase docs "$start"
 start=$SECONDS; echo "test: unit tier (pytest)" >&2
 .venv/bin/python -m pytest -q --durations=15
 phase unit "$start"
-start=$SECONDS; echo "test: slow tier (pytest -m slow)" >&2
-.venv/bin/python -m pytest -q -m slow --durations=15
+# One worker more than the cores: the end-to-end tests also wait (for a killed process to be gone, a
+# cluster to start, a signal to land), and the extra worker fills those waits (623 s against 669 s
+# with one per core on 2 cores, measured).
+slow_workers=$(( $(.venv/bin/python -c "import os; print(len(os.sched_getaffinity(0)))") + 1 ))
+start=$SECONDS; echo "test: slow tier (pytest -m slow -n $slow_workers)" >&2
+.venv/bin/python -m pytest -q -m slow -n "$slow_workers" --durations=15
 phase slow "$start"
