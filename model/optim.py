@@ -2,9 +2,9 @@
 
 Importing ``torch._dynamo`` (torch's compiler) costs about as much as importing torch itself: 2.4 s
 of CPU on a 2-core machine. Every process that trains a model (``artuga train``, ``land train``, a
-pipeline's train stage, each torchrun rank) paid it, for nothing: artuga never calls
-``torch.compile``. torch.optim imports it in two places, both of which only matter while a frame
-is being compiled:
+pipeline's train stage) paid it, for nothing: artuga never calls ``torch.compile``. (Ranks under
+torchrun still pay it: DistributedDataParallel's constructor imports it.) torch.optim imports it
+in two places, both of which only matter while a frame is being compiled:
 
 - ``Optimizer.step`` (through ``_use_grad_for_differentiable``) imports it to put a graph break
   around the update. :class:`Adam` and :class:`AdamW` are torch's classes with that step run
@@ -12,7 +12,7 @@ is being compiled:
   can be compiled then, so there is nothing to break); the update is torch's own function, so the
   weights and the optimizer's state_dict are the same bytes.
 - torch wraps the optimizer's methods (``zero_grad``, ``state_dict``, ``load_state_dict``,
-``add_param_group``) with ``torch._disable_dynamo``: on its first call, the wrapper imports
+  ``add_param_group``) with ``torch._disable_dynamo``: on its first call, the wrapper imports
   ``torch._dynamo`` to build a "do not compile this" version of the method, and caches it on the
   method (``fn.__dynamo_disable``). :func:`skip_dynamo_import` fills that cache, before the first
   call, with a function that calls the method directly while ``torch._dynamo`` is not imported:
