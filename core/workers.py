@@ -115,11 +115,11 @@ def worker_pool(workers: int, initializer: Callable[..., Any] | None = None, ini
     :data:`FRESH` pools must be single-threaded. Their workers are forked from one server process
     per process (started by the first such pool, with :data:`THREAD_VARS` at 1, importing numpy,
     OpenCV and the initializer's module once): a spawned worker imported them itself, about a
-    second of CPU each on a small machine, and a process that opens many pools (a test session,
-    the lander's benchmark) paid it for every worker of every pool. Like a spawned worker, a
-    forked one shares no thread or lock with this process. It dies with the server, which exits
-    when this process does. Inside a :func:`use_executor` block for Ray
-    it is an ``artuga.core.ray_pool.RayPool`` instead (the same ``map``, ordered, over Ray tasks).
+    second of CPU each on a small machine, and a process that opens many pools (a test session, a
+    program that calls ``artuga.app.run`` again and again) paid it for every worker of every
+    pool. Like a spawned worker, a forked one shares no thread or lock with this process. It dies
+    with the server, which exits when this process does. Inside a :func:`use_executor` block for
+    Ray it is an ``artuga.core.ray_pool.RayPool`` instead (the same ``map``, ordered, over Ray tasks).
     """
     if _EXECUTOR["session"] is not None:
         yield from _ray_pool(workers, initializer, initargs)

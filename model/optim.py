@@ -33,7 +33,6 @@ from typing import Any
 import torch
 import torch.optim.lr_scheduler
 
-_DONE = {"seeded": False}
 _CACHE = "__dynamo_disable"  # the attribute torch._compile._disable_dynamo caches on the method
 
 
@@ -64,16 +63,15 @@ def _seed(inner: Callable[..., Any], wrapper_code: Any) -> bool:
 
 
 def skip_dynamo_import() -> int:
-    """Seed the ``torch._disable_dynamo`` wrappers of torch.optim (optimizers and LR schedulers),
-    once per process, unless ``torch._dynamo`` is already imported. Returns how many were seeded."""
-    if _DONE["seeded"] or "torch._dynamo" in sys.modules:
+    """Seed the ``torch._disable_dynamo`` wrappers of torch.optim (optimizers and LR schedulers)
+    whose cache is empty, unless ``torch._dynamo`` is already imported. Returns how many were seeded
+    (0 from the second call on: a filled cache is left as it is)."""
+    if "torch._dynamo" in sys.modules:
         return 0
     code = _disable_wrapper_code()
     owners: list[Any] = [torch.optim.Optimizer, *torch.optim.Optimizer.__subclasses__(),
                          torch.optim.lr_scheduler.LRScheduler, torch.optim.lr_scheduler.ReduceLROnPlateau]
-    seeded = sum(_seed(member, code) for owner in owners for member in vars(owner).values())
-    _DONE["seeded"] = True
-    return seeded
+    return sum(_seed(member, code) for owner in owners for member in vars(owner).values())
 
 
 _ADAM_STEP = torch.optim.Adam.step  # torch's step: the update under its grad mode, graph breaks around it
@@ -91,21 +89,19 @@ def _step(self: torch.optim.Adam, closure: Callable[[], Any] | None = None) -> A
         torch.set_grad_enabled(before)
 
 
-class Adam(torch.optim.Adam):
+class _WithoutCompilerImport:
+    """Mixed into a torch.optim class ahead of it: its step does not import ``torch._dynamo``."""
+
+    step = _step
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        skip_dynamo_import()
+        super().__init__(*args, **kwargs)
+
+
+class Adam(_WithoutCompilerImport, torch.optim.Adam):
     """``torch.optim.Adam`` whose step does not import ``torch._dynamo`` (the same update)."""
 
-    step = _step  # type: ignore[assignment]
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        skip_dynamo_import()
-        super().__init__(*args, **kwargs)
-
-
-class AdamW(torch.optim.AdamW):
+class AdamW(_WithoutCompilerImport, torch.optim.AdamW):
     """``torch.optim.AdamW`` whose step does not import ``torch._dynamo`` (the same update)."""
-
-    step = _step  # type: ignore[assignment]
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        skip_dynamo_import()
-        super().__init__(*args, **kwargs)

@@ -165,8 +165,7 @@ def _train(opts: TrainOptions, device: torch.device, ddp: Distributed, progress:
     share = StepShare()  # this rank's part of each global batch (several ranks only)
     if ddp.enabled:
         prepare_model(model, share)
-    optimizer = AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8,
-                                  weight_decay=0.01)
+    optimizer = AdamW(model.parameters(), lr=opts.lr, betas=(0.9, 0.999), eps=1e-8, weight_decay=0.01)
     use_amp = opts.amp and device.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     history: list[dict[str, Any]] = []

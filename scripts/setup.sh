@@ -34,7 +34,7 @@ fi
 # would compile torch's sources again: then everything installed is compiled now (about a minute of
 # CPU on 2 cores, most of it for modules artuga never imports). Otherwise Python caches each module
 # the first time it is imported, and the import check at the end does that for the modules every
-# command imports (a quarter of the time).
+# command imports (about a third of the time).
 if [ -n "${PYTHONDONTWRITEBYTECODE:-}" ]; then uv_compile=--compile-bytecode pip_compile=--compile
 else uv_compile="" pip_compile=--no-compile; fi
 
