@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -206,21 +203,6 @@ def test_resume_with_another_preset_or_garbage(cli, dataset, tmp_path, capsys):
     (run / "last.pt").write_bytes(b"this is not a checkpoint")
     code, _, err = cli("train", "--data", dataset, "--resume", "--out", run)
     _one_line_error(code, err, "last.pt")
-
-
-@pytest.mark.slow
-def test_distributed_two_gloo_processes(dataset, tmp_path):
-    run = tmp_path / "ddp"
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
-           "-m", "artuga", "train", "--data", str(dataset), *SMALL, "--epochs", "1", "--out", str(run),
-           "--device", "cpu"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    df = pd.read_csv(run / "results.csv")
-    assert len(df) == 1
-    ckpt = torch.load(run / "last.pt", weights_only=True)
-    assert ckpt["epoch"] == 1
 
 
 @pytest.mark.slow

@@ -114,8 +114,9 @@ def test_two_nodes_one_process_each_train_as_one_node_with_two(runs):
     assert a.keys() == b.keys()
     for k in a:
         assert torch.allclose(a[k].float(), b[k].float(), rtol=1e-5, atol=1e-6), k
-    assert torch.load(runs["two_nodes"] / "last.pt", weights_only=True)["epoch"] == 2
-    assert (runs["two_nodes"] / "results.csv").read_text().count("\n") == 3  # rank 0 wrote the one run folder
+    for name in ("one_node", "two_nodes"):  # rank 0 wrote the one run folder: two epochs, a row each
+        assert torch.load(runs[name] / "last.pt", weights_only=True)["epoch"] == 2, name
+        assert len(pd.read_csv(runs[name] / "results.csv")) == 2, name
 
 
 @pytest.mark.parametrize("ranks", ["one_node", "two_nodes"])
