@@ -127,11 +127,8 @@ def cli_one_worker(cli):
 
 @pytest.fixture(scope="session")
 def synth_capture_40(tmp_path_factory) -> Path:
-    """A 40-frame `artuga synth` capture at seed 11, default sizes (the golden run's capture)."""
-    from artuga.datasets.synth.generate import SynthConfig, generate_capture
-
-    def build(folder: Path) -> None:
-        generate_capture(folder / "capture", SynthConfig(frames=40, seed=11), workers=2)
+    """The 40-frame `artuga synth` capture at seed 11, default sizes, that test_golden pins (tests/synth40.py)."""
+    from synth40 import build
 
     return built_once(tmp_path_factory, "synth40", build) / "capture"
 

@@ -15,9 +15,11 @@ numpy's per-CPU SIMD kernels are outside our control.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
-import subprocess
+import shutil
 import sys
 from pathlib import Path
 
@@ -27,13 +29,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from golden_fingerprint import differences, fingerprint  # noqa: E402
+from synth40 import SYNTH  # noqa: E402
 
-pytestmark = pytest.mark.slow  # end to end: real processes, whole pipelines
+pytestmark = pytest.mark.slow  # end to end: every stage after a 40-frame capture
 
 GOLDEN = Path(__file__).with_name("golden")
 STAGE_DIRS = {"synth": "capture", "fuse": "dataset", "augment": "aug"}
 
-SYNTH = ["synth", "--frames", "40", "--seed", "11", "--workers", "2"]
 FUSE = ["fuse", "--size", "64", "--workers", "2", "--fit", "letterbox", "--thermal-range", "273.15-333.15",
         "--thermal-depth", "plane", "--lidar-render", "intensity", "--lidar-densify", "1", "--max-range", "80"]
 SPLIT = ["split", "--ratios", "80/10/10", "--seed", "3"]
@@ -42,8 +44,16 @@ AUGMENT = ["augment", "--copies", "2", "--hflip", "0.5", "--vflip", "0.5", "--sa
            "--lidar-encoding", "auto", "--seed", "5", "--workers", "2"]
 
 
-def artuga(*args: str) -> None:
-    subprocess.run([sys.executable, "-m", "artuga", "--quiet", *args], check=True)
+def artuga(*args: str) -> str:
+    """``artuga --quiet ARGS`` in this process (the command's own code, without a new interpreter's
+    imports); its stdout."""
+    from artuga.app import run
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = run(["--quiet", *args])
+    assert code == 0, f"artuga {' '.join(args)} exited {code}"
+    return out.getvalue()
 
 
 def tree_digest(root: Path) -> dict[str, str]:
@@ -86,9 +96,14 @@ def make_model(path: Path) -> None:
                            "model": model.state_dict(), "epoch": 0})
 
 
-def run_all(tmp: Path) -> dict:
+def run_all(tmp: Path, capture: Path | None = None) -> dict:
+    """Every stage into ``tmp``; the synth stage is a copy of ``capture`` where one is given (the
+    session's run of the same SYNTH command line, tests/synth40.py)."""
     cap, ds, aug = tmp / "capture", tmp / "dataset", tmp / "aug"
-    artuga(*SYNTH, "--out", str(cap))
+    if capture is None:
+        artuga(*SYNTH, "--out", str(cap))
+    else:
+        shutil.copytree(capture, cap)
     artuga(*FUSE, "--capture", str(cap), "--out", str(ds))
     fused = fused_digest(ds)
     artuga(*SPLIT, "--data", str(ds))
@@ -102,14 +117,12 @@ def run_all(tmp: Path) -> dict:
 
 
 def eval_json(labels: Path, predictions: Path) -> dict:
-    out = subprocess.run([sys.executable, "-m", "artuga", "eval", "--labels", str(labels), "--predictions",
-                          str(predictions), "--json"], check=True, capture_output=True, text=True)
-    return json.loads(out.stdout)
+    return json.loads(artuga("eval", "--labels", str(labels), "--predictions", str(predictions), "--json"))
 
 
 @pytest.fixture(scope="module")
-def outputs(tmp_path_factory):
-    return run_all(tmp_path_factory.mktemp("golden"))
+def outputs(tmp_path_factory, synth_capture_40):
+    return run_all(tmp_path_factory.mktemp("golden"), synth_capture_40)
 
 
 def moved_files(root: Path, got: dict[str, str], pinned: dict[str, str], prints: dict[str, dict]) -> dict[str, list]:
