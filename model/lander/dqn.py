@@ -112,16 +112,24 @@ def greedy_action(q: QNetwork, obs: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 def run_greedy(q: QNetwork, env_options: EnvOptions, starts: np.ndarray) -> dict[str, np.ndarray]:
-    """Greedy episodes from each start (N, 3 metres): per episode return, net return, success, steps."""
+    """Greedy episodes from each start (N, 3 metres): per episode return, net return, success, steps.
+
+    The network is fixed here and greedy episodes revisit the same observations, so each distinct
+    observation is passed through it once (the same forward call: the same action, bit for bit).
+    """
     from artuga.model.lander import make_env
 
     env = make_env(env_options)
     rets, nets, succ, steps = [], [], [], []
+    chosen: dict[bytes, int] = {}
     for start in starts:
         obs, info = env.reset(options={"start": start})
         total, n, done, ok = 0.0, 0, False, False
         while not done:
-            a, _ = greedy_action(q, obs)
+            key = np.asarray(obs).tobytes()
+            a = chosen.get(key)
+            if a is None:
+                a = chosen[key] = greedy_action(q, obs)[0]
             obs, r, term, trunc, step_info = env.step(a)
             total, n, done = total + r, n + 1, term or trunc
             ok = bool(step_info.get("is_success", False))
