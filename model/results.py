@@ -61,7 +61,8 @@ def plot_results(path: Path, history: list[dict[str, Any]]) -> None:
     ax2 = ax.twinx()
     ax2.semilogy(df["epoch"], df["lr"], "k:", label="lr")
     ax2.set_ylabel("lr (dotted)")
-    fig.tight_layout()
+    # fixed margins (fit for these labels): tight_layout measured every tick label first, 0.4 s a figure
+    fig.subplots_adjust(left=0.04, right=0.93, bottom=0.13, top=0.92, wspace=0.2)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)
