@@ -306,7 +306,7 @@ def _run_stages(cfg: PipelineConfig, out: Path, only: list[str] | None, overwrit
                 argv = argv + extra
             write_text_atomic(started, json.dumps({"settings": settings}))
             log(f"[pipeline] {stage.name}{' (resumed)' if extra is not None else ''}: artuga {' '.join(argv)}")
-            preload()  # the heavy imports, before the first stage that runs (artuga_cli.stage_process)
+            preload(stage.command)  # the heavy imports the stage needs, once (artuga_cli.stage_process)
             t0 = time.perf_counter()
             code = run_stage(argv + (["--quiet"] if quiet else []), lock)
             entry.update({"argv": argv, "seconds": round(time.perf_counter() - t0, 2), "exit_code": code})

@@ -39,19 +39,23 @@ from artuga.core.processes import PARENT_ENV, is_command_line_process
 
 #: Imported by the pipeline before its first stage, so that no stage imports them again
 #: (matplotlib's Figure: the figures of train, eval and the lander, and the pipeline's own report).
-PRELOAD = ("numpy", "cv2", "pandas", "torch", "matplotlib.figure")
+PRELOAD = ("numpy", "cv2", "pandas", "matplotlib.figure")
+#: Imported before the first stage whose command needs it (3-4 s of CPU on a small machine), so a
+#: run whose model stages are all kept (or not selected) never pays for it.
+PRELOAD_FOR = {"torch": frozenset({"train", "eval", "export", "predict", "land"})}
 
 
 def _forks() -> bool:
     return is_command_line_process() and hasattr(os, "fork")
 
 
-def preload() -> None:
-    """Import :data:`PRELOAD` (those that are installed) into this process, where stages are forked
-    (once: a module already imported costs a dictionary lookup)."""
+def preload(command: str) -> None:
+    """Import :data:`PRELOAD`, and what :data:`PRELOAD_FOR` names for ``command`` (the top-level
+    artuga command of the stage about to run), into this process, where stages are forked. Those
+    that are installed; a module already imported costs a dictionary lookup."""
     if not _forks():
         return
-    for name in PRELOAD:
+    for name in (*PRELOAD, *(m for m, commands in PRELOAD_FOR.items() if command in commands)):
         with contextlib.suppress(ImportError):
             importlib.import_module(name)
 

@@ -97,8 +97,24 @@ def test_the_console_entry_point_allows_forking(monkeypatch):
     with pytest.raises(SystemExit):
         app.main()
     assert processes.is_command_line_process()
-    stage_process.preload()
+    stage_process.preload("train")
     assert {"numpy", "torch"} <= set(sys.modules)
+
+
+def test_torch_is_preloaded_only_for_the_stages_that_need_it():
+    """A pipeline whose model stages are kept or not selected never imports torch (a new interpreter:
+    this one has it already)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from artuga.core import processes; from artuga import stage_process; "
+            "processes.mark_command_line_process(); seen = []\n"
+            "for command in ('synth', 'fuse', 'split', 'augment', 'train'):\n"
+            "    stage_process.preload(command); seen.append('torch' in sys.modules)\n"
+            "print(seen, 'numpy' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-500:]
+    assert done.stdout.split() == ["[False,", "False,", "False,", "False,", "True]", "True"]
 
 
 def test_renew_console_follows_the_current_stderr(monkeypatch):
