@@ -139,6 +139,33 @@ KILL_AT_RENAME = textwrap.dedent("""
     os.replace = replace
     train_to_files(out, EnvOptions(), DQNOptions(episodes=5, seed=1))
 """)
+#: KILL_AT_RENAME for one folder after another in forked children of one interpreter, which imports
+#: torch once and runs no torch work itself (so each fork is safe): stdin gives "FOLDER K" lines, stdout
+#: answers each with the child's exit code (negative: the signal that ended it).
+KILL_AT_RENAME_EACH = textwrap.dedent("""
+    import os, sys
+    import torch  # noqa: F401 - imported once, before the forks
+    from artuga.model.lander import workflow  # noqa: F401
+
+    script = sys.argv[1]
+    for line in sys.stdin:
+        out, k = line.split()
+        sys.stdout.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: stdout (the answers) is not its to write; stderr is the test's
+            code = 1
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+                sys.argv = ["-c", out, k]
+                exec(compile(script, "<kill-at-rename>", "exec"), {"__name__": "__main__"})
+                code = 0
+            except BaseException:
+                import traceback
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), flush=True)
+""")
 
 
 @pytest.mark.slow
@@ -167,27 +194,34 @@ def test_kill_9_during_training_keeps_the_old_set_and_the_rerun_writes_the_new(s
     assert digests(tmp_path) == sets["new"] and not partials(tmp_path)
 
 
-
-
 @pytest.mark.slow
 def test_kill_9_at_every_step_of_the_commit_leaves_one_complete_set(sets, tmp_path):
+    """Killed at the k-th rename of the commit, for k = 1, 2, ... until the writer finishes (each kill
+    in a child forked by one driver, not a new interpreter each: the same code, one torch import)."""
     seen = []
-    for k in range(1, 10):
-        folder = tmp_path / f"k{k}"
-        old_set(folder)
-        done = subprocess.run([sys.executable, "-c", KILL_AT_RENAME, str(folder / "p.pt"), str(k)],
-                              capture_output=True, text=True, timeout=300)
-        committed = commit_dir(folder / "p.pt").exists()
-        if done.returncode == 0:
-            assert digests(folder) == sets["new"] and not committed and not partials(folder)
-            break
-        assert done.returncode == -signal.SIGKILL, done.stderr
-        if not committed:  # killed before the commit point: the old set, untouched
-            assert digests(folder) == sets["old"]
-        load_policy(folder / "p.pt")  # a reader completes what was committed
-        after = digests(folder)
-        assert after == (sets["new"] if committed else sets["old"]), k
-        seen.append("new" if committed else "old")
-    else:
-        pytest.fail("the writer never finished")
+    driver = subprocess.Popen([sys.executable, "-c", KILL_AT_RENAME_EACH, KILL_AT_RENAME], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        for k in range(1, 10):
+            folder = tmp_path / f"k{k}"
+            old_set(folder)
+            driver.stdin.write(f"{folder / 'p.pt'} {k}\n")
+            driver.stdin.flush()
+            code = int(driver.stdout.readline())
+            committed = commit_dir(folder / "p.pt").exists()
+            if code == 0:
+                assert digests(folder) == sets["new"] and not committed and not partials(folder)
+                break
+            assert code == -signal.SIGKILL, code
+            if not committed:  # killed before the commit point: the old set, untouched
+                assert digests(folder) == sets["old"]
+            load_policy(folder / "p.pt")  # a reader completes what was committed
+            after = digests(folder)
+            assert after == (sets["new"] if committed else sets["old"]), k
+            seen.append("new" if committed else "old")
+        else:
+            pytest.fail("the writer never finished")
+    finally:
+        driver.stdin.close()
+        assert driver.wait(timeout=60) == 0
     assert seen == ["old", "new", "new", "new"]  # the commit, then three moves
