@@ -341,6 +341,10 @@ SECTIONS = (
     Section("closed_loop", "Lander: the closed loop under sensor failure and weather", "bench_closed_loop.py",
             "`land sim --detector --condition`: each Table II and III row and Night, with and without the state "
             "filter", closed_loop_head, closed_loop_body),
+    *(Section(f"closed_loop_s{seed}", f"Lander: the closed loop with the detector of training seed {seed}",
+              f"bench_closed_loop.py --detector run_vital_s{seed}/best.pt --flights 30 --out closed_loop_s{seed}",
+              "the closed-loop table for another of the default recipe's three detectors",
+              closed_loop_head, closed_loop_body) for seed in (1, 2)),
     Section("closed_loop_hard_rows", "Lander: the two hardest closed-loop rows at 100 flights",
             "bench_closed_loop.py --conditions 'Thermal,Fog [90%,100%]' --flights 100",
             "the two lowest rows of the closed-loop table, flown again with more flights", closed_loop_head,
