@@ -13,7 +13,6 @@ more. Regenerate only for a deliberate change: ``python tests/test_eval_pinned.p
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import sys
@@ -25,7 +24,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from model_fixtures import make_fused_dataset  # noqa: E402
-from test_golden import make_model  # noqa: E402  (the same untrained tiny ViTAL, input 32)
+from test_golden import artuga, make_model  # noqa: E402  (in-process runs; the same untrained tiny ViTAL)
 
 PINNED = Path(__file__).with_name("golden") / "eval_model.json"
 RUNS = {
@@ -33,22 +32,6 @@ RUNS = {
     "weather": ["--split", "test", "--weather", "--seed", "3"],
     "disable": ["--split", "all", "--disable", "lidar,thermal"],
 }
-
-
-def artuga(*args: str) -> str:
-    """``artuga --quiet ARGS`` in this process (the same command code as a new interpreter, without
-    its 3-4 s of imports); its stdout. ``--threads`` is put back afterwards, for the tests after it."""
-    import torch
-    from artuga.app import run
-
-    threads, out = torch.get_num_threads(), io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out):
-            code = run(["--quiet", *map(str, args)])
-    finally:
-        torch.set_num_threads(threads)
-    assert code == 0, f"artuga {' '.join(map(str, args))} exited {code}"
-    return out.getvalue()
 
 
 def run_all(tmp: Path) -> dict:

@@ -46,13 +46,18 @@ AUGMENT = ["augment", "--copies", "2", "--hflip", "0.5", "--vflip", "0.5", "--sa
 
 def artuga(*args: str) -> str:
     """``artuga --quiet ARGS`` in this process (the command's own code, without a new interpreter's
-    imports); its stdout."""
+    imports); its stdout. torch's thread count is put back afterwards (``--threads`` sets it), for
+    the tests after it."""
+    import torch
     from artuga.app import run
 
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        code = run(["--quiet", *args])
-    assert code == 0, f"artuga {' '.join(args)} exited {code}"
+    threads, out = torch.get_num_threads(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            code = run(["--quiet", *map(str, args)])
+    finally:
+        torch.set_num_threads(threads)
+    assert code == 0, f"artuga {' '.join(map(str, args))} exited {code}"
     return out.getvalue()
 
 
